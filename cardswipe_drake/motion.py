@@ -1,0 +1,135 @@
+"""Smooth joint-space moves for the WAM, with the paper's emergency stop.
+
+A move is a destination and a duration (a minimum-jerk profile with zero end velocity and acceleration), or a
+PiecewisePolynomial. The source computes the next 2 ms sample in one periodic discrete update and exposes it
+through state output ports, so the controller reads it without any Python call.
+"""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.trajectories import PiecewisePolynomial
+
+_HOLD, _MIN_JERK, _POLYNOMIAL = 0.0, 1.0, 2.0
+MOVE_COMMAND_SIZE = 2  # [move_id, duration] followed by the destination
+
+
+def min_jerk(s: float):
+    """Position, velocity and acceleration fractions of a minimum-jerk profile at phase s in [0, 1]."""
+    s2 = s * s
+    return (s2 * s * (10.0 - 15.0 * s + 6.0 * s2), s2 * (30.0 - 60.0 * s + 30.0 * s2), s * (60.0 - 180.0 * s + 120.0 * s2))
+
+
+class JointMoveSource(LeafSystem):
+    """Desired joint state and acceleration for the WAM, one move at a time; holds on a stop signal.
+
+    Input ports:
+      measured_state (2n: q [rad], v [rad/s]): the arm's estimated state; a stop holds its q.
+      stop (1, optional): > 0.5 stops the current move at once and holds the measured position (the paper's
+        reaction to a detected constraint). Stays stopped until a new move starts.
+      move_command (n + 2, optional): [move_id, duration s, destination q (n)]. A new move_id starts a
+        minimum-jerk move from the current desired position (the sequencer's interface).
+    Output ports:
+      desired_state (2n): q_d [rad], v_d [rad/s] for the controller.
+      desired_acceleration (n, rad/s^2): the planned acceleration (feed-forward, and the inverse-dynamics
+        torque estimate's input).
+      move_status (4): [move_id, progress in [0, 1], done (0/1), stopped (0/1)].
+    Scripts may also call SetMove / SetTrajectory / Hold between AdvanceTo calls.
+    """
+
+    def __init__(self, q_initial, period: float = 0.002):
+        super().__init__()
+        q_initial = np.asarray(q_initial, dtype=float)
+        n = self._n = q_initial.size
+        self._period = period
+        self._measured = self.DeclareVectorInputPort("measured_state", 2 * n)
+        self._stop = self.DeclareVectorInputPort("stop", 1)
+        self._command = self.DeclareVectorInputPort("move_command", n + MOVE_COMMAND_SIZE)
+        desired = self.DeclareDiscreteState(np.concatenate([q_initial, np.zeros(n)]))
+        accel = self.DeclareDiscreteState(n)
+        # plan: q0 (n), q1 (n), t0, duration, move_id, stopped, mode
+        self._plan_index = self.DeclareDiscreteState(np.concatenate([q_initial, q_initial, [0, 1, 0, 0, _HOLD]]))
+        status = self.DeclareDiscreteState(np.array([0.0, 1.0, 1.0, 0.0]))
+        self._trajectory_index = self.DeclareAbstractState(AbstractValue.Make(PiecewisePolynomial()))
+        self.DeclareStateOutputPort("desired_state", desired)
+        self.DeclareStateOutputPort("desired_acceleration", accel)
+        self.DeclareStateOutputPort("move_status", status)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._UpdateSample)
+        self._desired, self._accel, self._status = desired, accel, status
+
+    # --- scripting API (between AdvanceTo calls) -------------------------------------------------------
+    def SetMove(self, context, destination, duration: float, move_id: float | None = None) -> None:
+        """Starts a minimum-jerk move from the current desired position to `destination` over `duration` s."""
+        destination = np.asarray(destination, dtype=float)
+        if destination.shape != (self._n,) or not np.all(np.isfinite(destination)):
+            raise ValueError(f"move destination: expected {self._n} finite joint angles, got {destination}")
+        if not (np.isfinite(duration) and duration > 0):
+            raise ValueError(f"move duration: expected a finite number > 0 s, got {duration}")
+        plan = context.get_discrete_state(self._plan_index).get_value()
+        q0 = context.get_discrete_state(self._desired).get_value()[: self._n].copy()
+        next_id = plan[2 * self._n + 2] + 1 if move_id is None else move_id
+        self._write_plan(context.get_mutable_discrete_state(self._plan_index), q0, destination,
+                         context.get_time(), duration, next_id, _MIN_JERK)
+
+    def SetTrajectory(self, context, trajectory: PiecewisePolynomial) -> None:
+        """Follows `trajectory` (rows: the n joints, time: absolute simulation time)."""
+        if trajectory.rows() != self._n:
+            raise ValueError(f"trajectory: expected {self._n} rows (joints), got {trajectory.rows()}")
+        context.get_mutable_abstract_state(self._trajectory_index).set_value(trajectory)
+        plan = context.get_discrete_state(self._plan_index).get_value()
+        q = trajectory.value(trajectory.start_time()).ravel()
+        self._write_plan(context.get_mutable_discrete_state(self._plan_index), q, q, trajectory.start_time(),
+                         trajectory.end_time() - trajectory.start_time(), plan[2 * self._n + 2] + 1, _POLYNOMIAL)
+
+    def GetStatus(self, context) -> dict:
+        move_id, progress, done, stopped = context.get_discrete_state(self._status).get_value()
+        return dict(move_id=int(move_id), progress=float(progress), done=bool(done), stopped=bool(stopped))
+
+    # --- the 2 ms update --------------------------------------------------------------------------------
+    def _write_plan(self, plan_state, q0, q1, t0, duration, move_id, mode, stopped=0.0):
+        plan_state.set_value(np.concatenate([q0, q1, [t0, duration, move_id, stopped, mode]]))
+
+    def _UpdateSample(self, context, discrete_state):
+        n = self._n
+        plan = context.get_discrete_state(self._plan_index).get_value()
+        t = context.get_time() + self._period  # the sample the plant will use during the next step
+        q0, q1 = plan[:n], plan[n:2 * n]
+        t0, duration, move_id, stopped, mode = plan[2 * n:]
+        if self._command.HasValue(context):
+            command = self._command.Eval(context)
+            if command[0] != move_id:
+                q_now = context.get_discrete_state(self._desired).get_value()[:n].copy()
+                q0, q1, t0, duration, move_id = q_now, command[2:].copy(), context.get_time(), command[1], command[0]
+                stopped, mode = 0.0, _MIN_JERK
+                self._write_plan(discrete_state.get_mutable_vector(self._plan_index), q0, q1, t0, duration,
+                                 move_id, mode)
+        if not stopped and mode != _HOLD and self._stop.HasValue(context) and self._stop.Eval(context)[0] > 0.5:
+            q_hold = self._measured.Eval(context)[:n].copy()
+            self._write_plan(discrete_state.get_mutable_vector(self._plan_index), q_hold, q_hold, t0, duration,
+                             move_id, _HOLD, stopped=1.0)
+            self._write_sample(discrete_state, q_hold, 0.0 * q_hold, 0.0 * q_hold)
+            self._write_status(discrete_state, move_id, min(1.0, (t - t0) / duration), 1.0, 1.0)
+            return
+        if mode == _MIN_JERK:
+            s = min(1.0, max(0.0, (t - t0) / duration))
+            p, dp, ddp = min_jerk(s)
+            delta = q1 - q0
+            self._write_sample(discrete_state, q0 + p * delta, (dp / duration) * delta,
+                               (ddp / (duration * duration)) * delta)
+            progress = s
+        elif mode == _POLYNOMIAL:
+            trajectory = context.get_abstract_state(self._trajectory_index).get_value()
+            tc = min(max(t, trajectory.start_time()), trajectory.end_time())
+            self._write_sample(discrete_state, trajectory.value(tc).ravel(),
+                               trajectory.EvalDerivative(tc, 1).ravel(), trajectory.EvalDerivative(tc, 2).ravel())
+            progress = min(1.0, max(0.0, (t - t0) / duration))
+        else:
+            progress = 1.0
+        self._write_status(discrete_state, move_id, progress, float(progress >= 1.0), stopped)
+
+    def _write_sample(self, discrete_state, q, v, a):
+        discrete_state.get_mutable_vector(self._desired).set_value(np.concatenate([q, v]))
+        discrete_state.get_mutable_vector(self._accel).set_value(a)
+
+    def _write_status(self, discrete_state, move_id, progress, done, stopped):
+        discrete_state.get_mutable_vector(self._status).set_value(np.array([move_id, progress, done, stopped]))

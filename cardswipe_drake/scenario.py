@@ -1,0 +1,227 @@
+"""The Scenario: every physical and experimental parameter of a run, as one dataclass tree.
+
+Loaded from YAML with pydrake's `yaml_load_typed` (Drake's convention, as in examples/hardware_sim):
+the packaged default_scenario.yaml first, then an optional user file on top of it, then `--set key=value`
+overrides on top of that. Every value is then range-checked, so a bad file fails here with the field's name
+and the allowed range instead of deep inside Drake.
+"""
+
+
+
+import dataclasses as dc
+import importlib.resources
+import math
+from pathlib import Path
+from typing import List, Optional
+
+import yaml
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+CARD_THICKNESS_ISO = 0.76e-3
+
+
+class ScenarioError(ValueError):
+    """A scenario file, override or value is invalid; the message names the field."""
+
+
+@dc.dataclass
+class CardConfig:
+    """ISO 7810 ID-1 PVC card as a tree of rigid segments joined by beam-theory hinges (see card.py)."""
+
+    length: float = 85.60e-3  # m, along the slot (x_C)
+    height: float = 53.98e-3  # m, bottom edge to grasped edge (z_C)
+    thickness: float = CARD_THICKNESS_ISO  # m
+    density: float = 1350.0  # kg/m^3, rigid PVC
+    youngs_modulus: float = 2.7e9  # Pa, rigid PVC (2.4-3.3 GPa)
+    # The fingers and Velcro hold the top band of the card rigidly; the card bends below it.
+    grip_band: float = 14.0e-3  # m of card height inside the grasp
+    # Free height below the grasp split into elements; each hinge sits at its element's centre (k = E I / l).
+    # The element lengths are chosen so that the bottom element holds the whole magnetic stripe.
+    height_element_lengths: List[float] = dc.field(default_factory=lambda: [12.0e-3, 27.98e-3])
+    # The bottom strip (the part in the slot) bends along the card's length too: elements per half-length.
+    length_elements_per_side: int = 2
+    # Reflected inertia added on each hinge (kg m^2): regularises the ~0.3 g flaps under stiff contact
+    # without changing the static stiffness.
+    hinge_rotor_inertia: float = 2.0e-7
+    # Damping of each hinge as a fraction of its stiffness (N m s/rad per N m/rad).
+    hinge_damping_time: float = 2.0e-3
+    hydroelastic_modulus: float = 5.0e7  # Pa
+    hunt_crossley_dissipation: float = 5.0  # s/m
+    relaxation_time: float = 0.01  # s (SAP)
+    friction: float = 0.35  # PVC on ABS
+    held_flipped: bool = False  # True: the stripe faces away from the head (the wrong orientation)
+    track_data: str = ";1234567890123456=30121010000000000000?"
+
+
+@dc.dataclass
+class ReaderConfig:
+    """The swipe reader on its fixture board. Frame R: origin at the slot floor centre, x_R up the slot,
+    z_R out of the slot toward the robot (see README, Geometry)."""
+
+    present: bool = True  # False: calibration in mid-air (the reader's collision geometry is removed)
+    slot_floor_position: List[float] = dc.field(default_factory=lambda: [0.72, 0.0, 0.42])  # m, world
+    yaw_deg: float = 0.0  # rotation of the fixture about world z
+    body_length: float = 0.090  # m, along the slot
+    body_width: float = 0.026  # m, across the slot
+    body_height: float = 0.027  # m, from the board to the top face
+    gap: float = 1.2e-3  # m, slot width; must exceed the card's thickness
+    depth: float = 0.018  # m, slot floor to top face
+    head_wall: int = -1  # the head sits in the wall at y_R = head_wall * gap / 2
+    head_height: float = 9.855e-3  # m above the slot floor: track 2 of a seated card
+    head_window: float = 1.4e-3  # m, half-height of the head's active window
+    max_stripe_gap: float = 0.35e-3  # m, stripe farther than this from the head loses the signal
+    speed_min: float = 0.076  # m/s (3 in/s, ID TECH MiniMag)
+    speed_max: float = 1.52  # m/s (60 in/s)
+    stop_time: float = 0.02  # s without motion in mid-pass counts as stopped
+    friction: float = 0.35
+
+
+@dc.dataclass
+class ControllerConfig:
+    """InverseDynamicsController gains (per joint), the paper's WAM at 500 Hz."""
+
+    kp: List[float] = dc.field(default_factory=lambda: [900.0, 900.0, 900.0, 900.0, 400.0, 400.0, 400.0])
+    kd: List[float] = dc.field(default_factory=lambda: [60.0, 60.0, 60.0, 60.0, 40.0, 40.0, 40.0])
+    ki: List[float] = dc.field(default_factory=lambda: [0.0] * 7)
+
+
+@dc.dataclass
+class SensingConfig:
+    torque_noise_std: float = 0.02  # N m, Gaussian, per joint per 2 ms sample
+
+
+@dc.dataclass
+class DamageConfig:
+    """The human experimenter of the paper: stops a trial that bends the card too far."""
+
+    max_bend_deg: float = 25.0
+    forced_out_bend_deg: float = 5.0  # an edge out of the gap with at least this bend was forced out
+
+
+@dc.dataclass
+class Scenario:
+    time_step: float = 0.002  # s, the WAM's 500 Hz
+    discrete_contact_approximation: str = "sap"
+    contact_model: str = "hydroelastic_with_fallback"
+    seed: int = 0
+    card: CardConfig = dc.field(default_factory=CardConfig)
+    reader: ReaderConfig = dc.field(default_factory=ReaderConfig)
+    controller: ControllerConfig = dc.field(default_factory=ControllerConfig)
+    sensing: SensingConfig = dc.field(default_factory=SensingConfig)
+    damage: DamageConfig = dc.field(default_factory=DamageConfig)
+
+
+def default_scenario_path() -> Path:
+    return Path(str(importlib.resources.files("cardswipe_drake") / "default_scenario.yaml"))
+
+
+def load_scenario(path: Optional[str | Path] = None, overrides: Optional[List[str]] = None) -> Scenario:
+    """The default scenario, then `path` on top, then each "dotted.key=value" override; validated."""
+    scenario = _load_yaml(Scenario, filename=str(default_scenario_path()), defaults=Scenario(), where="default")
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {path}: no such file")
+        scenario = _load_yaml(Scenario, filename=str(path), defaults=scenario, where=str(path))
+    for override in overrides or []:
+        scenario = apply_override(scenario, override)
+    validate(scenario)
+    return scenario
+
+
+def apply_override(scenario: Scenario, override: str) -> Scenario:
+    """Applies one "a.b.c=value" override (value in YAML syntax, e.g. reader.gap=0.0015)."""
+    key, sep, value = override.partition("=")
+    if not sep or not key.strip():
+        raise ScenarioError(f"override {override!r}: expected key=value, e.g. reader.gap=0.0015")
+    parts = key.strip().split(".")
+    _check_key_path(parts)
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else None
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"override {override!r}: value is not valid YAML ({e})") from None
+    nested = parsed
+    for part in reversed(parts):
+        nested = {part: nested}
+    return _load_yaml(Scenario, data=yaml.safe_dump(nested), defaults=scenario, where=f"--set {override}")
+
+
+def scenario_to_yaml(scenario: Scenario) -> str:
+    return yaml_dump_typed(scenario)
+
+
+def _check_key_path(parts: List[str]) -> None:
+    node = Scenario()
+    for i, part in enumerate(parts):
+        names = [f.name for f in dc.fields(node)] if dc.is_dataclass(node) else []
+        if part not in names:
+            where = ".".join(parts[:i]) or "the scenario"
+            raise ScenarioError(f"unknown scenario key {'.'.join(parts[: i + 1])!r}: {where} has {names}")
+        node = getattr(node, part)
+
+
+def _load_yaml(schema, *, where: str, **kwargs):
+    try:
+        return yaml_load_typed(schema=schema, **kwargs)
+    except (RuntimeError, ValueError, TypeError, AssertionError, KeyError, yaml.YAMLError) as e:
+        # Drake's message names the key and the expected type; keep it, say which input it came from.
+        raise ScenarioError(f"scenario {where}: {e}") from None
+
+
+def _require(ok: bool, field: str, expected: str, value) -> None:
+    if not ok:
+        raise ScenarioError(f"scenario field {field} = {value!r}: expected {expected}")
+
+
+def _finite_positive(field: str, value: float) -> None:
+    _require(isinstance(value, (int, float)) and math.isfinite(value) and value > 0, field, "a finite number > 0", value)
+
+
+def validate(s: Scenario) -> None:
+    """Range checks that yaml_load_typed cannot express. Raises ScenarioError naming the field."""
+    _require(1e-4 <= s.time_step <= 0.01, "time_step", "0.0001..0.01 s (the WAM runs at 0.002)", s.time_step)
+    _require(s.discrete_contact_approximation in ("sap", "similar", "lagged"), "discrete_contact_approximation",
+             "one of sap, similar, lagged (tamsi is deprecated)", s.discrete_contact_approximation)
+    _require(s.contact_model in ("hydroelastic_with_fallback", "hydroelastic", "point"), "contact_model",
+             "one of hydroelastic_with_fallback, hydroelastic, point", s.contact_model)
+    _require(isinstance(s.seed, int) and s.seed >= 0, "seed", "an integer >= 0", s.seed)
+    c = s.card
+    for name in ("length", "height", "thickness", "density", "youngs_modulus", "grip_band",
+                 "hydroelastic_modulus", "relaxation_time"):
+        _finite_positive(f"card.{name}", getattr(c, name))
+    _require(c.hinge_rotor_inertia >= 0, "card.hinge_rotor_inertia", ">= 0", c.hinge_rotor_inertia)
+    _require(c.hinge_damping_time >= 0, "card.hinge_damping_time", ">= 0", c.hinge_damping_time)
+    _require(c.hunt_crossley_dissipation >= 0, "card.hunt_crossley_dissipation", ">= 0", c.hunt_crossley_dissipation)
+    _require(0 <= c.friction <= 2, "card.friction", "0..2", c.friction)
+    _require(len(c.height_element_lengths) >= 1 and all(v > 0 for v in c.height_element_lengths),
+             "card.height_element_lengths", "a non-empty list of positive lengths", c.height_element_lengths)
+    free = c.height - c.grip_band
+    _require(abs(sum(c.height_element_lengths) - free) < 1e-6, "card.height_element_lengths",
+             f"lengths summing to card.height - card.grip_band = {free:.5f} m", c.height_element_lengths)
+    _require(c.length_elements_per_side in (0, 1, 2, 3), "card.length_elements_per_side", "0, 1, 2 or 3",
+             c.length_elements_per_side)
+    _require(len(c.track_data) > 0, "card.track_data", "a non-empty string", c.track_data)
+    r = s.reader
+    for name in ("body_length", "body_width", "body_height", "gap", "depth", "head_height", "head_window",
+                 "max_stripe_gap", "speed_min", "speed_max", "stop_time"):
+        _finite_positive(f"reader.{name}", getattr(r, name))
+    _require(len(r.slot_floor_position) == 3 and all(math.isfinite(v) for v in r.slot_floor_position),
+             "reader.slot_floor_position", "3 finite numbers (m, world frame)", r.slot_floor_position)
+    _require(r.gap > c.thickness, "reader.gap", f"wider than the card (card.thickness = {c.thickness} m)", r.gap)
+    _require(r.gap < r.body_width - 2e-3, "reader.gap", f"narrower than the body ({r.body_width} m) minus 2 mm walls",
+             r.gap)
+    _require(r.depth < r.body_height - 2e-3, "reader.depth", f"< reader.body_height - 2 mm = {r.body_height - 2e-3} m",
+             r.depth)
+    _require(r.head_height < r.depth, "reader.head_height", f"below the top face (reader.depth = {r.depth} m)",
+             r.head_height)
+    _require(r.head_wall in (-1, 1), "reader.head_wall", "-1 or +1", r.head_wall)
+    _require(r.speed_min < r.speed_max, "reader.speed_min", f"< reader.speed_max = {r.speed_max}", r.speed_min)
+    _require(0 <= r.friction <= 2, "reader.friction", "0..2", r.friction)
+    k = s.controller
+    for name in ("kp", "kd", "ki"):
+        gains = getattr(k, name)
+        _require(len(gains) == 7 and all(math.isfinite(g) and g >= 0 for g in gains), f"controller.{name}",
+                 "7 finite gains >= 0", gains)
+    _require(math.isfinite(s.sensing.torque_noise_std) and s.sensing.torque_noise_std >= 0,
+             "sensing.torque_noise_std", "a finite number >= 0 (N m)", s.sensing.torque_noise_std)
+    _require(0 < s.damage.max_bend_deg < 180, "damage.max_bend_deg", "0..180 degrees", s.damage.max_bend_deg)

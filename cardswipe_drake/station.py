@@ -1,0 +1,187 @@
+"""build_station: the whole simulated setup of the paper as one Drake Diagram.
+
+Built in Drake's order: plant and scene graph, models, finalize, controller, sensing, the paper's systems,
+visualisation, build. The returned Station keeps handles to everything a script or test needs.
+
+Exported ports of the diagram:
+  inputs:  move_command (9: [move_id, duration s, q (7)])   -- see motion.JointMoveSource
+  outputs: measured_torque (7, N m)        -- what the WAM reports: commanded torque + sensor noise
+           expected_torque (7, N m)        -- InverseDynamics(measured state, planned acceleration)
+           external_torque_estimate (7)    -- measured - expected
+           wam_state (14: q rad, v rad/s), desired_state (14), move_status (4),
+           contact_stats (5), damage (5), body_poses (abstract), contact_results (abstract)
+"""
+
+import dataclasses as dc
+from typing import Dict, Optional
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
+from pydrake.math import RigidTransform
+from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
+from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from .card import CardModel, X_GripCard, add_card, card_mass
+from .monitors import ContactMonitor, DamageMonitor
+from .motion import JointMoveSource
+from .robot import WAM_HOME, add_wam_and_hand
+from .scenario import Scenario
+from .sensing import add_torque_sensing
+from .workcell import Workcell, add_workcell
+
+
+@dc.dataclass
+class Station:
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    control_plant: MultibodyPlant
+    scenario: Scenario
+    wam: ModelInstanceIndex
+    hand: ModelInstanceIndex
+    card: CardModel
+    workcell: Workcell
+    systems: Dict[str, object]  # the Python systems by name: move_source, detector, reader, damage, ...
+    meshcat: Optional[Meshcat] = None
+
+    def plant_context(self, root_context):
+        return self.plant.GetMyContextFromRoot(root_context)
+
+
+def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initial=None,
+                  detector=None, detector_signal: str = "measured", with_reader_oracle: bool = True,
+                  contact_visualization: bool = False) -> Station:
+    """The paper's setup as a Diagram. `detector`: an optional detector.BackgroundModel; when given, a
+    ConstraintDetector watches `detector_signal` ("measured" or "residual") and stops moves it finds
+    constrained."""
+    builder = DiagramBuilder()
+
+    # Plant and scene graph: 2 ms (the WAM's 500 Hz), SAP, hydroelastic with point-contact fallback.
+    config = MultibodyPlantConfig(time_step=scenario.time_step,
+                                  discrete_contact_approximation=scenario.discrete_contact_approximation,
+                                  contact_model=scenario.contact_model)
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+
+    # Models.
+    parser = Parser(plant)
+    robot = add_wam_and_hand(plant, parser)
+    grip = plant.GetFrameByName("card_grip", robot.hand)
+    card = add_card(plant, scenario.card, grip)
+    workcell = add_workcell(plant, scenario.reader)
+    plant.Finalize()
+    _exclude_robot_card_collisions(plant, scene_graph, robot, card)
+    _set_card_desired_state(builder, plant, card)
+
+    # Controller: inverse dynamics of the arm, hand and (rigid) card, tracking the move source.
+    control_plant = make_control_plant(scenario)
+    k = scenario.controller
+    controller = builder.AddNamedSystem("wam_controller", InverseDynamicsController(
+        control_plant, kp=np.array(k.kp), ki=np.array(k.ki), kd=np.array(k.kd), has_reference_acceleration=True))
+    wam_state = plant.get_state_output_port(robot.wam)
+    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(robot.wam))
+    builder.Connect(wam_state, controller.get_input_port_estimated_state())
+    q0 = np.array(WAM_HOME if q_initial is None else q_initial, dtype=float)
+    moves = builder.AddNamedSystem("move_source", JointMoveSource(q0, period=scenario.time_step))
+    builder.Connect(wam_state, moves.GetInputPort("measured_state"))
+    builder.Connect(moves.GetOutputPort("desired_state"), controller.get_input_port_desired_state())
+    builder.Connect(moves.GetOutputPort("desired_acceleration"), controller.get_input_port_desired_acceleration())
+
+    # Sensing: the torque the WAM reports, the torque its model expects, their difference.
+    torques = add_torque_sensing(builder, control_plant, controller.get_output_port_control(), wam_state,
+                                 moves.GetOutputPort("desired_acceleration"), scenario.sensing.torque_noise_std,
+                                 scenario.time_step)
+    systems = {"move_source": moves}
+
+    # The paper's systems.
+    if detector is not None:
+        from .detector import ConstraintDetector
+        signal = {"measured": torques.measured, "residual": torques.external}[detector_signal]
+        det = builder.AddNamedSystem("constraint_detector", ConstraintDetector(detector, period=scenario.time_step))
+        builder.Connect(signal, det.GetInputPort("torque"))
+        builder.Connect(det.GetOutputPort("constrained"), moves.GetInputPort("stop"))
+        builder.Connect(moves.GetOutputPort("move_status"), _move_index(builder))
+        systems["detector"] = det
+    contacts = builder.AddNamedSystem("contact_monitor", ContactMonitor(scenario.time_step))
+    builder.Connect(plant.get_contact_results_output_port(), contacts.GetInputPort("contact_results"))
+    damage = builder.AddNamedSystem("damage_monitor", DamageMonitor(card, scenario, workcell.X_WR, plant,
+                                                                    scenario.time_step))
+    builder.Connect(plant.get_state_output_port(card.instance), damage.GetInputPort("card_state"))
+    builder.Connect(plant.get_body_poses_output_port(), damage.GetInputPort("body_poses"))
+    systems.update(contact_monitor=contacts, damage_monitor=damage)
+
+    # Visualisation.
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                       MeshcatVisualizerParams(role=Role.kIllustration, prefix="visual"))
+        if contact_visualization:
+            ContactVisualizer.AddToBuilder(builder, plant, meshcat,
+                                           ContactVisualizerParams(newtons_per_meter=200.0, prefix="contact"))
+
+    # Exported ports, then build.
+    builder.ExportInput(moves.GetInputPort("move_command"), "move_command")
+    builder.ExportOutput(torques.measured, "measured_torque")
+    builder.ExportOutput(torques.expected, "expected_torque")
+    builder.ExportOutput(torques.external, "external_torque_estimate")
+    builder.ExportOutput(wam_state, "wam_state")
+    builder.ExportOutput(moves.GetOutputPort("desired_state"), "desired_state")
+    builder.ExportOutput(moves.GetOutputPort("move_status"), "move_status")
+    builder.ExportOutput(contacts.GetOutputPort("contact_stats"), "contact_stats")
+    builder.ExportOutput(damage.GetOutputPort("damage"), "damage")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    diagram = builder.Build()
+    diagram.set_name("cardswipe_station")
+    return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, control_plant=control_plant,
+                   scenario=scenario, wam=robot.wam, hand=robot.hand, card=card, workcell=workcell,
+                   systems=systems, meshcat=meshcat)
+
+
+def make_control_plant(scenario: Scenario) -> MultibodyPlant:
+    """The controller's model: the arm and hand, with the card as one rigid body welded in the grasp (its
+    4.7 g matters little, but a controller model should carry what the arm carries)."""
+    plant = MultibodyPlant(time_step=0.0)
+    robot = add_wam_and_hand(plant, Parser(plant), register_geometry=False)
+    c = scenario.card
+    X_GC = X_GripCard(c)
+    card = plant.AddRigidBody("card_rigid", robot.hand, SpatialInertia(
+        card_mass(c), [0.0, 0.0, c.height / 2], UnitInertia.SolidBox(c.length, c.thickness, c.height)
+        .ShiftFromCenterOfMass([0.0, 0.0, -c.height / 2])))
+    plant.WeldFrames(plant.GetFrameByName("card_grip", robot.hand), card.body_frame(), X_GC)
+    plant.Finalize()
+    return plant
+
+
+def _exclude_robot_card_collisions(plant, scene_graph, robot, card):
+    """The arm, hand and card never collide with each other: the card is welded in the grasp, and self
+    collision of the arm is outside this study."""
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+    ids = []
+    inspector = scene_graph.model_inspector()
+    for instance in (robot.wam, robot.hand, card.instance):
+        for body_index in plant.GetBodyIndices(instance):
+            ids.extend(plant.GetCollisionGeometriesForBody(plant.get_body(body_index)))
+    geometry_set = GeometrySet(ids)
+    scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(geometry_set))
+
+
+def _set_card_desired_state(builder, plant, card: CardModel):
+    """The hinges' PD set point is the flat card: zero angle, zero rate."""
+    n = plant.num_actuated_dofs(card.instance)
+    flat = builder.AddNamedSystem("card_flat_shape", ConstantVectorSource(np.zeros(2 * n)))
+    builder.Connect(flat.get_output_port(), plant.get_desired_state_input_port(card.instance))
+    zero = builder.AddNamedSystem("card_no_actuation", ConstantVectorSource(np.zeros(n)))
+    builder.Connect(zero.get_output_port(), plant.get_actuation_input_port(card.instance))
+
+
+def _move_index(builder):
+    """The detector's latch clears at every new move: feed it the move id from move_status."""
+    from pydrake.systems.primitives import MatrixGain
+    det = next(s for s in builder.GetSystems() if s.get_name() == "constraint_detector")
+    select = builder.AddNamedSystem("move_id", MatrixGain(np.array([[1.0, 0.0, 0.0, 0.0]])))
+    builder.Connect(select.get_output_port(), det.GetInputPort("move_index"))
+    return select.get_input_port()
