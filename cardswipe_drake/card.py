@@ -23,7 +23,8 @@ import dataclasses as dc
 from typing import Dict, List, Tuple
 
 import numpy as np
-from pydrake.geometry import (AddCompliantHydroelasticProperties, Box, ProximityProperties)
+from pydrake.geometry import (AddCompliantHydroelasticProperties, AddRigidHydroelasticProperties, Box,
+                              ProximityProperties)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import (JointActuatorIndex, ModelInstanceIndex, PdControllerGains, RevoluteJoint,
@@ -184,8 +185,11 @@ def _segment_inertia(config: CardConfig, seg: CardSegment) -> SpatialInertia:
 def _register_geometry(plant: MultibodyPlant, config: CardConfig, seg: CardSegment, body) -> None:
     size, X_BBox = _box_in_body(seg, config.thickness)
     props = ProximityProperties()
-    AddCompliantHydroelasticProperties(resolution_hint=1.0, hydroelastic_modulus=config.hydroelastic_modulus,
-                                       properties=props)
+    if config.hydroelastic_modulus > 0:
+        AddCompliantHydroelasticProperties(resolution_hint=1.0, hydroelastic_modulus=config.hydroelastic_modulus,
+                                           properties=props)
+    else:
+        AddRigidHydroelasticProperties(properties=props)
     props.AddProperty("material", "hunt_crossley_dissipation", config.hunt_crossley_dissipation)
     props.AddProperty("material", "relaxation_time", config.relaxation_time)
     props.AddProperty("material", "coulomb_friction", CoulombFriction(config.friction, config.friction))
@@ -204,11 +208,22 @@ def card_mass(config: CardConfig) -> float:
     return config.density * config.length * config.height * config.thickness
 
 
+def chain_bend(angles) -> float:
+    """The largest angle between any two parts of a hinge chain (rad): max - min of the running sums, which
+    sees an S-shaped card (the slot clamps the bottom strip, the hand turns the top) as well as a C-shape."""
+    total = low = high = 0.0
+    for angle in angles:
+        total += angle
+        low, high = min(low, total), max(high, total)
+    return high - low
+
+
 def bend_angles_deg(plant: MultibodyPlant, plant_context, card: CardModel) -> Tuple[float, float]:
-    """(height-wise, length-wise) bend in degrees: the largest total hinge rotation from the grasp (or the
-    card's centre) to an edge, i.e. the angle between the grasped part and the edge's tangent."""
+    """(height-wise, length-wise) bend in degrees, each the chain_bend of its hinges (the two length-wise
+    chains run from the card's centre to its two ends, so the bend between the two ends is also seen)."""
     q = {name: plant.GetJointByName(name, card.instance).get_angle(plant_context)
          for name in card.height_hinges + card.length_hinges["left"] + card.length_hinges["right"]}
-    height = abs(sum(q[n] for n in card.height_hinges))
-    length = max([abs(sum(q[n] for n in chain)) for chain in card.length_hinges.values() if chain] or [0.0])
+    height = chain_bend([q[n] for n in card.height_hinges])
+    # Left chain reversed and negated, then the right chain: one chain from the left end to the right end.
+    length = chain_bend([-q[n] for n in reversed(card.length_hinges["left"])] + [q[n] for n in card.length_hinges["right"]])
     return float(np.degrees(height)), float(np.degrees(length))

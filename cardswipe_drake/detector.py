@@ -30,7 +30,7 @@ import zipfile
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Optional, Union
+from typing import Optional, Union
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -143,15 +143,40 @@ def _validated_signal(value) -> str:
 
 
 def _coordinates_by_joint(T: np.ndarray, mean: np.ndarray, components: np.ndarray) -> np.ndarray:
-    """(T - M)·P^T for T (n × 7) as a (k × n) array, summed joint by joint in the detector's order."""
-    deviation = np.ascontiguousarray(T.T) - mean[:, None]
+    """(T - M)·P^T for T (n × 7) as a (k × n) array, in the order of `_coordinates_of_one`.
+
+    Non-finite or huge torques give non-finite coordinates, silently: callers treat those as constrained."""
     coordinates = np.zeros((components.shape[0], T.shape[0]))
+    deviation = np.empty(T.shape[0])
     term = np.empty(T.shape[0])
-    for row, accumulator in zip(components.tolist(), coordinates):
-        for joint_deviation, coefficient in zip(deviation, row):
-            np.multiply(joint_deviation, coefficient, out=term)
-            accumulator += term
+    with np.errstate(invalid="ignore", over="ignore"):
+        for joint, (joint_mean, column) in enumerate(zip(mean.tolist(), components.T.tolist())):
+            np.subtract(T[:, joint], joint_mean, out=deviation)
+            for coefficient, accumulator in zip(column, coordinates):
+                np.multiply(deviation, coefficient, out=term)
+                accumulator += term
     return coordinates
+
+
+def _coordinates_of_one(tau: list, mean: list, component_rows: list) -> list:
+    """(τ - M)·P^T for one torque in Python floats: c_i = ((0 + (τ_1 - M_1)·P_i1) + ...) + (τ_7 - M_7)·P_i7.
+
+    Used per sample by the detector; for 7 × k numbers plain floats beat numpy's per-call overhead."""
+    coordinates = []
+    for row in component_rows:
+        c = 0.0
+        for t, m, p in zip(tau, mean, row):
+            c += (t - m) * p
+        coordinates.append(c)
+    return coordinates
+
+
+def _cell_of_one(coordinates: list, delta: float) -> Optional[tuple]:
+    """round(δ·c) per coordinate (eq. 8-9), or None if a coordinate is not finite."""
+    try:
+        return tuple([round(delta * c) for c in coordinates])
+    except (ValueError, OverflowError):  # round() of NaN or inf
+        return None
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -191,8 +216,10 @@ class BackgroundModel:
     scenario: str = ""
     signal: str = "measured"
 
-    # Derived lookup structures for `classify`, precomputed once: S's bounding box [low, high] per component,
-    # the row-major strides that number the box's cells, and S's cell numbers sorted.
+    # Precomputed once: M and P as Python lists for the per-sample path; for `classify`, S's bounding box
+    # [low, high] per component, the row-major strides that number the box's cells, and S's numbers sorted.
+    _mean_list: list = field(init=False, repr=False)
+    _component_rows: list = field(init=False, repr=False)
     _box_low: np.ndarray = field(init=False, repr=False)
     _box_high: np.ndarray = field(init=False, repr=False)
     _box_strides: Optional[np.ndarray] = field(init=False, repr=False)
@@ -219,6 +246,8 @@ class BackgroundModel:
         self._precompute_lookup()
 
     def _precompute_lookup(self):
+        object.__setattr__(self, "_mean_list", self.mean.tolist())
+        object.__setattr__(self, "_component_rows", self.components.tolist())
         cell_array = self.cell_array()
         low = cell_array.min(axis=0)
         high = cell_array.max(axis=0)
@@ -267,8 +296,8 @@ class BackgroundModel:
         largest = np.argmax(np.abs(directions), axis=1)
         directions *= np.sign(directions[np.arange(components), largest])[:, None]
 
-        occupied = np.unique(np.rint(delta * _coordinates_by_joint(T, mean, directions)).astype(np.int64), axis=1)
-        return cls(mean=mean, components=directions, cells=map(tuple, occupied.T.tolist()), delta=delta,
+        occupied = set(zip(*np.rint(delta * _coordinates_by_joint(T, mean, directions)).astype(np.int64).tolist()))
+        return cls(mean=mean, components=directions, cells=occupied, delta=delta,
                    explained_variance_ratio=variances / total_variance, n_samples=T.shape[0],
                    scenario=scenario_name, signal=signal)
 
@@ -286,22 +315,20 @@ class BackgroundModel:
         """PCA coordinates (tau - M)·P^T, unscaled, N·m: (k,) for one torque (7,), (n, k) for (n, 7)."""
         tau = np.asarray(tau, dtype=np.float64)
         if tau.shape == (NUM_JOINTS,):
-            return _coordinates_by_joint(tau[None, :], self.mean, self.components)[:, 0]
+            return np.array(_coordinates_of_one(tau.tolist(), self._mean_list, self._component_rows))
         if tau.ndim != 2 or tau.shape[1] != NUM_JOINTS:
             raise ValueError(f"project: expected torque of shape ({NUM_JOINTS},) or (n, {NUM_JOINTS}), got {tau.shape}")
         return _coordinates_by_joint(tau, self.mean, self.components).T
 
     def _rounded_cells(self, T: np.ndarray) -> np.ndarray:
         """round(δ·(T - M)·P^T) of eq. 6-9 as floats, (k × n); NaN or ±inf where T is not finite."""
-        return np.rint(self.delta * _coordinates_by_joint(T, self.mean, self.components))
+        with np.errstate(over="ignore"):
+            return np.rint(self.delta * _coordinates_by_joint(T, self.mean, self.components))
 
     def cell(self, tau) -> Optional[tuple]:
         """(x(τ), y(τ), ...) of eq. 8-9 for one torque τ (7,), or None if τ is not finite (it has no cell)."""
-        tau = self._as_single_torque(tau)
-        rounded = self._rounded_cells(tau[None, :])[:, 0]
-        if not np.all(np.isfinite(rounded)):
-            return None
-        return tuple(int(c) for c in rounded)
+        tau = self._as_single_torque(tau).tolist()
+        return _cell_of_one(_coordinates_of_one(tau, self._mean_list, self._component_rows), self.delta)
 
     def is_constrained(self, tau) -> bool:
         """MoveConstrained(τ) of eq. 10: True if τ's cell is not in S (or τ is not finite)."""
@@ -325,8 +352,9 @@ class BackgroundModel:
             constrained[rows] = [tuple(c) not in cells for c in rounded[:, rows].T.astype(np.int64).tolist()]
             return constrained
         keys = np.zeros(T.shape[0])
-        for values, low, stride in zip(rounded, self._box_low, self._box_strides):
-            keys += (values - low) * stride
+        with np.errstate(invalid="ignore"):  # inf - inf on rows outside the box, overwritten below
+            for values, low, stride in zip(rounded, self._box_low, self._box_strides):
+                keys += (values - low) * stride
         keys[~in_box] = -1.0  # no cell of S has a negative key
         slot = np.minimum(np.searchsorted(self._sorted_keys, keys), self._sorted_keys.size - 1)
         return self._sorted_keys[slot] != keys
@@ -362,10 +390,11 @@ class BackgroundModel:
             signal=np.array(self.signal, dtype=np.str_),
         )
         # Parallel experiment runs may read the file while it is being replaced: never expose a partial file.
-        fd, temporary = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", suffix=".npz.tmp")
+        fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
         try:
             with os.fdopen(fd, "wb") as f:
                 np.savez(f, **arrays)
+            os.chmod(temporary, 0o644)  # mkstemp's 0600 would make the model unreadable to other users
             os.replace(temporary, path)
         except BaseException:
             if os.path.exists(temporary):
@@ -411,9 +440,19 @@ _FILE_FIELDS = ("format_version", "delta", "mean", "components", "cells", "expla
                 "n_samples", "scenario", "signal")
 
 
+_READ_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError)
+
+
 def _read_npz_fields(path: PathLike) -> dict:
     if not os.path.isfile(path):
         raise BackgroundModelFileError(path, None, "no such file")
+    with open(path, "rb") as f:
+        is_npy = f.read(6) == b"\x93NUMPY"
+    if is_npy:
+        raise BackgroundModelFileError(path, None, "is a single .npy array, not an .npz archive")
+    # Checked before np.load, which would call a non-zip file "pickled data" and suggest loading it unsafely.
+    if not zipfile.is_zipfile(path):
+        raise BackgroundModelFileError(path, None, "truncated or corrupt: not a readable .npz (zip) archive")
     fields = {}
     try:
         with np.load(path, allow_pickle=False) as archive:
@@ -422,14 +461,14 @@ def _read_npz_fields(path: PathLike) -> dict:
                     raise BackgroundModelFileError(path, name, "missing")
                 try:
                     fields[name] = archive[name]
-                except ValueError as error:  # an object array, which would need pickle
-                    raise BackgroundModelFileError(path, name, f"unreadable without pickle ({error})") from None
+                except _READ_ERRORS as error:  # a damaged member, or an object array that would need pickle
+                    raise BackgroundModelFileError(path, name, f"unreadable ({type(error).__name__}: {error})"
+                                                   ) from None
     except BackgroundModelFileError:
         raise
-    except AttributeError:  # np.load returned a bare array (.npy), which has no `files`
-        raise BackgroundModelFileError(path, None, "is a single .npy array, not an .npz archive") from None
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as error:
-        raise BackgroundModelFileError(path, None, f"truncated or corrupt ({type(error).__name__}: {error})") from None
+    except _READ_ERRORS as error:
+        raise BackgroundModelFileError(path, None, f"truncated or corrupt ({type(error).__name__}: {error})"
+                                       ) from None
     return fields
 
 
@@ -446,6 +485,12 @@ def _scalar(path: PathLike, fields: dict, name: str, kinds: str):
 # ---------------------------------------------------------------------------------------------------------------
 
 
+def _constant(values) -> np.ndarray:
+    array = np.array(values, dtype=np.float64)
+    array.flags.writeable = False
+    return array
+
+
 class ConstraintDetector(LeafSystem):
     """Real-time constrained-movement detector (paper §IV-B, eq. 8-10), with a latch.
 
@@ -460,12 +505,12 @@ class ConstraintDetector(LeafSystem):
 
     Input ports:
         torque (7): joint torque τ, N·m, the same signal the model was fitted on (`model.signal`).
-        move_index (1, optional): any number that changes at each new move; a change clears the latch.
-            Unconnected: the latch is cleared only by ResetLatch.
+        move_index (1, optional): any finite number that changes at each new move; a change clears the latch
+            (and a constrained sample in that same step sets it again). Unconnected: only ResetLatch clears it.
     Output ports:
         constrained (1): 1.0 once a constrained sample has been seen since the last reset, else 0.0.
         constrained_now (1): 1.0 if the latest sample is constrained (eq. 10), else 0.0.
-        pca_coordinates (k): c = (τ - M)·P^T of the latest sample, N·m (NaN for non-finite torque).
+        pca_coordinates (k): c = (τ - M)·P^T of the latest sample, N·m (not finite for non-finite torque).
         cell (k): round(δ·c) of the latest sample as floats (NaN for non-finite torque).
         first_detection_time (1): sample time of the first constrained sample since the last reset, s;
             NaN until the detector fires.
@@ -482,12 +527,13 @@ class ConstraintDetector(LeafSystem):
             raise ValueError(f"ConstraintDetector.period: expected a finite number of seconds > 0, got {period!r}")
         self._model = model
         k = model.num_components
-        # Plain Python floats: for 7 × k numbers the interpreter beats numpy's per-call overhead (2.7 µs vs 5).
         self._mean = model.mean.tolist()
         self._component_rows = model.components.tolist()
         self._delta = model.delta
         self._cells = model.cells
-        self._nan_cell = [math.nan] * k
+        # set_value copies an ndarray twice as fast as it converts a list; these constants are never written.
+        self._nan_cell = _constant([math.nan] * k)
+        self._one, self._zero, self._nan = _constant([1.0]), _constant([0.0]), _constant([math.nan])
 
         self._torque_port = self.DeclareVectorInputPort("torque", NUM_JOINTS)
         self._move_index_port = self.DeclareVectorInputPort("move_index", 1)
@@ -524,8 +570,8 @@ class ConstraintDetector(LeafSystem):
     def ResetLatch(self, context) -> None:
         """Clears `constrained` and `first_detection_time`. `context`: the detector's own or the root context."""
         context = self._own_context(context)
-        context.SetDiscreteState(self._constrained_state, [0.0])
-        context.SetDiscreteState(self._first_time_state, [math.nan])
+        context.SetDiscreteState(self._constrained_state, self._zero)
+        context.SetDiscreteState(self._first_time_state, self._nan)
 
     def _own_context(self, context):
         try:
@@ -535,33 +581,27 @@ class ConstraintDetector(LeafSystem):
             return self.GetMyMutableContextFromRoot(context)
 
     def _UpdateDetection(self, context, discrete_state):
-        tau = self._torque_port.Eval(context).tolist()
-        coordinates = []
-        for row in self._component_rows:
-            # The order of _coordinates_by_joint, so the cell here equals BackgroundModel.cell exactly.
-            c = 0.0
-            for t, m, p in zip(tau, self._mean, row):
-                c += (t - m) * p
-            coordinates.append(c)
-        try:
-            cell = tuple([round(self._delta * c) for c in coordinates])
-            now = cell not in self._cells
-        except (ValueError, OverflowError):  # round() of NaN or inf: the torque was not finite
-            cell = self._nan_cell
+        coordinates = _coordinates_of_one(self._torque_port.Eval(context).tolist(), self._mean, self._component_rows)
+        cell = _cell_of_one(coordinates, self._delta)
+        if cell is None:  # the torque was not finite
             now = True
-        discrete_state.set_value(self._coordinates_state, coordinates)
-        discrete_state.set_value(self._cell_state, cell)
-        discrete_state.set_value(self._now_state, [1.0 if now else 0.0])
+            cell_value = self._nan_cell
+        else:
+            now = cell not in self._cells
+            cell_value = np.array(cell, dtype=np.float64)
+        discrete_state.set_value(self._coordinates_state, np.array(coordinates))
+        discrete_state.set_value(self._cell_state, cell_value)
+        discrete_state.set_value(self._now_state, self._one if now else self._zero)
 
         reset = False
         if self._move_index_port.HasValue(context):
-            move = self._move_index_port.Eval(context)[0]
-            if move != discrete_state.value(self._last_move_state)[0]:
-                discrete_state.set_value(self._last_move_state, [move])
+            move = self._move_index_port.Eval(context)
+            if move[0] != discrete_state.value(self._last_move_state)[0]:
+                discrete_state.set_value(self._last_move_state, move)
                 reset = True
         if now and (reset or discrete_state.value(self._constrained_state)[0] == 0.0):
-            discrete_state.set_value(self._constrained_state, [1.0])
-            discrete_state.set_value(self._first_time_state, [context.get_time()])
+            discrete_state.set_value(self._constrained_state, self._one)
+            discrete_state.set_value(self._first_time_state, np.array([context.get_time()]))
         elif reset:
-            discrete_state.set_value(self._constrained_state, [0.0])
-            discrete_state.set_value(self._first_time_state, [math.nan])
+            discrete_state.set_value(self._constrained_state, self._zero)
+            discrete_state.set_value(self._first_time_state, self._nan)

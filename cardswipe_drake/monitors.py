@@ -8,7 +8,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
-from .card import CardModel
+from .card import CardModel, chain_bend
 from .scenario import Scenario
 
 CONTACT_FORCE_THRESHOLD = 0.5  # N: "first contact" for detection latency (issue 3)
@@ -56,8 +56,9 @@ class DamageMonitor(LeafSystem):
       card_state (2 m: hinge angles [rad], rates [rad/s]): the card model instance's state.
       body_poses (abstract vector<RigidTransform>): the plant's body poses.
     Output ports:
-      damage (5): [damaged (0/1, latched), largest height-wise bend [deg], largest length-wise bend [deg],
-        card_left_gap (0/1, latched), card_was_in_gap (0/1)].
+      damage (7): [damaged (0/1, latched), largest height-wise bend [deg], largest length-wise bend [deg],
+        card_left_gap (0/1, latched), card_was_in_gap (0/1), deepest penetration of the card's lower strip into
+        a slot wall [m], deepest penetration of its bottom edge into the slot floor [m]].
     "Forced out of the gap": after the card's bottom edge has been inside the slot, a point of that edge that is
     still over the reader's length sits above the top face (or beyond a wall) while the card is bent height-wise
     by more than damage.forced_out_bend_deg.
@@ -67,7 +68,7 @@ class DamageMonitor(LeafSystem):
         super().__init__()
         self._card_state = self.DeclareVectorInputPort("card_state", 2 * plant.num_positions(card.instance))
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([X_WR]))
-        damage = self.DeclareDiscreteState(5)
+        damage = self.DeclareDiscreteState(7)
         self.DeclareStateOutputPort("damage", damage)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._UpdateDamage)
         self._damage = damage
@@ -77,44 +78,64 @@ class DamageMonitor(LeafSystem):
         index = {j: plant.GetJointByName(j, card.instance).position_start() - _instance_q_start(plant, card)
                  for j in card.height_hinges + card.length_hinges["left"] + card.length_hinges["right"]}
         self._height_idx = [index[j] for j in card.height_hinges]
-        self._length_idx = [[index[j] for j in chain] for chain in card.length_hinges.values() if chain]
-        # Bottom-edge sample points per bottom segment, in that segment's body frame.
+        # One chain from the card's left end to its right end (left hinges reversed, their angles negated).
+        self._length_idx = [index[j] for j in reversed(card.length_hinges["left"])] + \
+            [index[j] for j in card.length_hinges["right"]]
+        self._length_sign = [-1.0] * len(card.length_hinges["left"]) + [1.0] * len(card.length_hinges["right"])
+        # Sample points on each bottom segment's mid-plane, in its body frame: three along the bottom edge
+        # (row 0) and three along the strip's top (row 1).
         self._edge_points = []
         for seg in card.segments:
             if seg.z_range[0] == 0.0:
-                xs = np.linspace(seg.x_range[0], seg.x_range[1], 3)
-                pts = np.stack([xs, np.zeros(3), np.zeros(3)], axis=1) - np.array(seg.p_CBo)
+                xs = np.tile(np.linspace(seg.x_range[0], seg.x_range[1], 3), 2)
+                zs = np.repeat([0.0, seg.z_range[1]], 3)
+                pts = np.stack([xs, np.zeros(6), zs], axis=1) - np.array(seg.p_CBo)
                 self._edge_points.append((seg.body_index, pts.T.copy()))
+        self._half_thickness = scenario.card.thickness / 2
         self._X_RW = X_WR.inverse()
         r = scenario.reader
-        self._half_gap = r.gap / 2 + scenario.card.thickness
+        self._gap_half = r.gap / 2
+        self._half_width = r.body_width / 2
+        self._half_gap = r.gap / 2 + scenario.card.thickness  # "in the gap", with a card's thickness of slack
         self._depth = r.depth
         self._half_length = r.body_length / 2 - 2e-3
 
     def _UpdateDamage(self, context, discrete_state):
         q = self._card_state.Eval(context)
-        height = abs(sum(q[i] for i in self._height_idx))
-        length = max((abs(sum(q[i] for i in chain)) for chain in self._length_idx), default=0.0)
-        damaged, max_h, max_l, left_gap, was_in = context.get_discrete_state(self._damage).get_value()
-        inside, out = self._edge_inside_and_out(self._poses.Eval(context))
+        height = chain_bend([q[i] for i in self._height_idx])
+        length = chain_bend([s * q[i] for s, i in zip(self._length_sign, self._length_idx)])
+        damaged, max_h, max_l, left_gap, was_in, wall_pen, floor_pen = \
+            context.get_discrete_state(self._damage).get_value()
+        inside, out, wall, floor = self._edge_inside_and_out(self._poses.Eval(context))
+        wall_pen, floor_pen = max(wall_pen, wall), max(floor_pen, floor)
         was_in = max(was_in, float(inside))
         # A straight card lifted out on purpose (a backtrack) is not "forced out": Fig. 7's card is bent.
         left_gap = max(left_gap, float(was_in and out and height > self._forced_out_bend))
         max_h, max_l = max(max_h, np.degrees(height)), max(max_l, np.degrees(length))
         damaged = max(damaged, float(left_gap or max(height, length) > self._max_bend))
-        discrete_state.get_mutable_vector(self._damage).set_value(np.array([damaged, max_h, max_l, left_gap, was_in]))
+        discrete_state.get_mutable_vector(self._damage).set_value(
+            np.array([damaged, max_h, max_l, left_gap, was_in, wall_pen, floor_pen]))
 
     def _edge_inside_and_out(self, poses):
+        """(edge inside the slot, edge forced out, wall penetration [m], floor penetration [m])."""
         inside = out = False
+        wall = floor = 0.0
         for body_index, pts in self._edge_points:
             X_RB = self._X_RW @ poses[body_index]
             p_R = X_RB.rotation().matrix() @ pts + X_RB.translation().reshape(3, 1)
             over_reader = np.abs(p_R[0]) < self._half_length
             in_slot = over_reader & (np.abs(p_R[1]) < self._half_gap) & (p_R[2] < self._depth)
-            inside |= bool(in_slot.any())
-            out |= bool((over_reader & ((p_R[2] > self._depth + 1e-3) | (np.abs(p_R[1]) > self._half_gap + 2e-3)
-                                        ) & (p_R[2] > -1e-3)).any())
-        return inside, out
+            inside |= bool(in_slot[:3].any())
+            out |= bool((over_reader[:3] & ((p_R[2, :3] > self._depth + 1e-3)
+                                            | (np.abs(p_R[1, :3]) > self._half_gap + 2e-3)) & (p_R[2, :3] > -1e-3)).any())
+            # Depth inside a wall box = the smallest distance to its faces (side toward the gap, top, outside);
+            # the card's faces are +-t/2 from its mid-plane.
+            y = np.abs(p_R[1])
+            depth_in_wall = np.minimum(np.minimum(y + self._half_thickness - self._gap_half, self._depth - p_R[2]),
+                                       self._half_width - y)
+            wall = max(wall, float(np.max(np.where(over_reader & (p_R[2] > 0.0), depth_in_wall, 0.0))))
+            floor = max(floor, float(np.max(np.where(over_reader[:3], -p_R[2, :3], 0.0))))
+        return inside, out, max(wall, 0.0), max(floor, 0.0)
 
 
 def _instance_q_start(plant, card: CardModel) -> int:

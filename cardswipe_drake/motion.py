@@ -71,6 +71,15 @@ class JointMoveSource(LeafSystem):
         self._write_plan(context.get_mutable_discrete_state(self._plan_index), q0, destination,
                          context.get_time(), duration, next_id, _MIN_JERK)
 
+    def ResetTo(self, context, q) -> None:
+        """Holds `q` (e.g. the initial configuration of a run), with no move in progress."""
+        q = np.asarray(q, dtype=float)
+        context.get_mutable_discrete_state(self._desired).set_value(np.concatenate([q, np.zeros(self._n)]))
+        context.get_mutable_discrete_state(self._accel).set_value(np.zeros(self._n))
+        plan = context.get_discrete_state(self._plan_index).get_value()
+        self._write_plan(context.get_mutable_discrete_state(self._plan_index), q, q, context.get_time(), 1.0,
+                         plan[2 * self._n + 2], _HOLD)
+
     def SetTrajectory(self, context, trajectory: PiecewisePolynomial) -> None:
         """Follows `trajectory` (rows: the n joints, time: absolute simulation time)."""
         if trajectory.rows() != self._n:

@@ -45,7 +45,9 @@ class CardConfig:
     hinge_rotor_inertia: float = 2.0e-7
     # Damping of each hinge as a fraction of its stiffness (N m s/rad per N m/rad).
     hinge_damping_time: float = 2.0e-3
-    hydroelastic_modulus: float = 5.0e7  # Pa
+    # Pa (0 = rigid). Measured (scripts/contact_sweep.py): face-on contact of the ~1 g strips kicks them off a
+    # wall in one 2 ms step above ~2e6 Pa; 1e6 with stiff walls is stable and does not tunnel.
+    hydroelastic_modulus: float = 1.0e6
     hunt_crossley_dissipation: float = 5.0  # s/m
     relaxation_time: float = 0.01  # s (SAP)
     friction: float = 0.35  # PVC on ABS
@@ -59,14 +61,14 @@ class ReaderConfig:
     z_R out of the slot toward the robot (see README, Geometry)."""
 
     present: bool = True  # False: calibration in mid-air (the reader's collision geometry is removed)
-    slot_floor_position: List[float] = dc.field(default_factory=lambda: [0.72, 0.0, 0.42])  # m, world
+    slot_floor_position: List[float] = dc.field(default_factory=lambda: [0.80, 0.0, 0.60])  # m, world
     yaw_deg: float = 0.0  # rotation of the fixture about world z
     body_length: float = 0.090  # m, along the slot
     body_width: float = 0.026  # m, across the slot
     body_height: float = 0.027  # m, from the board to the top face
     gap: float = 1.2e-3  # m, slot width; must exceed the card's thickness
     depth: float = 0.018  # m, slot floor to top face
-    head_wall: int = -1  # the head sits in the wall at y_R = head_wall * gap / 2
+    head_wall: int = 1  # the head sits in the wall at y_R = head_wall * gap / 2
     head_height: float = 9.855e-3  # m above the slot floor: track 2 of a seated card
     head_window: float = 1.4e-3  # m, half-height of the head's active window
     max_stripe_gap: float = 0.35e-3  # m, stripe farther than this from the head loses the signal
@@ -74,14 +76,18 @@ class ReaderConfig:
     speed_max: float = 1.52  # m/s (60 in/s)
     stop_time: float = 0.02  # s without motion in mid-pass counts as stopped
     friction: float = 0.35
+    # Hydroelastic modulus of the reader's walls, base and the board (Pa); 0 makes them rigid hydroelastic.
+    hydroelastic_modulus: float = 3.0e8
 
 
 @dc.dataclass
 class ControllerConfig:
-    """InverseDynamicsController gains (per joint), the paper's WAM at 500 Hz."""
+    """InverseDynamicsController gains per joint. They are ACCELERATION gains (the controller multiplies them
+    by M(q)), so the light wrist needs far larger values than the shoulder for a similar torque stiffness:
+    these give about the stiffness of libbarrett's wam7 joint PD (e.g. ~40 N m/rad at J5); critically damped."""
 
-    kp: List[float] = dc.field(default_factory=lambda: [900.0, 900.0, 900.0, 900.0, 400.0, 400.0, 400.0])
-    kd: List[float] = dc.field(default_factory=lambda: [60.0, 60.0, 60.0, 60.0, 40.0, 40.0, 40.0])
+    kp: List[float] = dc.field(default_factory=lambda: [2500.0, 2500.0, 2500.0, 2500.0, 1.0e4, 1.0e4, 1.0e4])
+    kd: List[float] = dc.field(default_factory=lambda: [100.0, 100.0, 100.0, 100.0, 200.0, 200.0, 200.0])
     ki: List[float] = dc.field(default_factory=lambda: [0.0] * 7)
 
 
@@ -103,6 +109,8 @@ class Scenario:
     time_step: float = 0.002  # s, the WAM's 500 Hz
     discrete_contact_approximation: str = "sap"
     contact_model: str = "hydroelastic_with_fallback"
+    # SAP regularises contacts stiffer than this (in units of the step's "near rigid" limit, Drake's default 1).
+    sap_near_rigid_threshold: float = 1.0
     seed: int = 0
     card: CardConfig = dc.field(default_factory=CardConfig)
     reader: ReaderConfig = dc.field(default_factory=ReaderConfig)
@@ -186,9 +194,15 @@ def validate(s: Scenario) -> None:
              "one of hydroelastic_with_fallback, hydroelastic, point", s.contact_model)
     _require(isinstance(s.seed, int) and s.seed >= 0, "seed", "an integer >= 0", s.seed)
     c = s.card
-    for name in ("length", "height", "thickness", "density", "youngs_modulus", "grip_band",
-                 "hydroelastic_modulus", "relaxation_time"):
+    for name in ("length", "height", "thickness", "density", "youngs_modulus", "grip_band", "relaxation_time"):
         _finite_positive(f"card.{name}", getattr(c, name))
+    _require(math.isfinite(c.hydroelastic_modulus) and c.hydroelastic_modulus >= 0, "card.hydroelastic_modulus",
+             ">= 0 Pa (0: rigid)", c.hydroelastic_modulus)
+    _require(math.isfinite(s.reader.hydroelastic_modulus) and s.reader.hydroelastic_modulus >= 0,
+             "reader.hydroelastic_modulus", ">= 0 Pa (0: rigid)", s.reader.hydroelastic_modulus)
+    _require(c.hydroelastic_modulus > 0 or s.reader.hydroelastic_modulus > 0, "card.hydroelastic_modulus",
+             "> 0 unless reader.hydroelastic_modulus > 0 (two rigid bodies make no hydroelastic contact)",
+             c.hydroelastic_modulus)
     _require(c.hinge_rotor_inertia >= 0, "card.hinge_rotor_inertia", ">= 0", c.hinge_rotor_inertia)
     _require(c.hinge_damping_time >= 0, "card.hinge_damping_time", ">= 0", c.hinge_damping_time)
     _require(c.hunt_crossley_dissipation >= 0, "card.hunt_crossley_dissipation", ">= 0", c.hunt_crossley_dissipation)

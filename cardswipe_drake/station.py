@@ -24,7 +24,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, Multibody
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Saturation
 
 from .card import CardModel, X_GripCard, add_card, card_mass
 from .monitors import ContactMonitor, DamageMonitor
@@ -33,6 +33,11 @@ from .robot import WAM_HOME, add_wam_and_hand
 from .scenario import Scenario
 from .sensing import add_torque_sensing
 from .workcell import Workcell, add_workcell
+
+
+# The experimenter watching the card needs no 500 Hz: 100 Hz is far faster than a person, and keeps the
+# monitor's geometry off the critical 2 ms path.
+DAMAGE_PERIOD = 0.01
 
 
 @dc.dataclass
@@ -52,6 +57,15 @@ class Station:
     def plant_context(self, root_context):
         return self.plant.GetMyContextFromRoot(root_context)
 
+    def logs(self, root_context) -> Dict[str, np.ndarray]:
+        """The 500 Hz logs so far: "time" (n,) and each logged signal as (n, size)."""
+        out = {}
+        for name, logger in self.systems["loggers"].items():
+            log = logger.FindLog(root_context)
+            out.setdefault("time", log.sample_times().copy())
+            out[name] = log.data().T.copy()
+        return out
+
 
 def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initial=None,
                   detector=None, detector_signal: str = "measured", with_reader_oracle: bool = True,
@@ -64,7 +78,8 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     # Plant and scene graph: 2 ms (the WAM's 500 Hz), SAP, hydroelastic with point-contact fallback.
     config = MultibodyPlantConfig(time_step=scenario.time_step,
                                   discrete_contact_approximation=scenario.discrete_contact_approximation,
-                                  contact_model=scenario.contact_model)
+                                  contact_model=scenario.contact_model,
+                                  sap_near_rigid_threshold=scenario.sap_near_rigid_threshold)
     plant, scene_graph = AddMultibodyPlant(config, builder)
 
     # Models.
@@ -83,7 +98,12 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     controller = builder.AddNamedSystem("wam_controller", InverseDynamicsController(
         control_plant, kp=np.array(k.kp), ki=np.array(k.ki), kd=np.array(k.kd), has_reference_acceleration=True))
     wam_state = plant.get_state_output_port(robot.wam)
-    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(robot.wam))
+    # The motors cannot exceed their peak torques (Drake does not clamp plain actuation itself).
+    limits = np.array([plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices(robot.wam)])
+    motors = builder.AddNamedSystem("wam_torque_limits", Saturation(-limits, limits))
+    builder.Connect(controller.get_output_port_control(), motors.get_input_port())
+    commanded = motors.get_output_port()
+    builder.Connect(commanded, plant.get_actuation_input_port(robot.wam))
     builder.Connect(wam_state, controller.get_input_port_estimated_state())
     q0 = np.array(WAM_HOME if q_initial is None else q_initial, dtype=float)
     moves = builder.AddNamedSystem("move_source", JointMoveSource(q0, period=scenario.time_step))
@@ -92,7 +112,7 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     builder.Connect(moves.GetOutputPort("desired_acceleration"), controller.get_input_port_desired_acceleration())
 
     # Sensing: the torque the WAM reports, the torque its model expects, their difference.
-    torques = add_torque_sensing(builder, control_plant, controller.get_output_port_control(), wam_state,
+    torques = add_torque_sensing(builder, control_plant, commanded, wam_state,
                                  moves.GetOutputPort("desired_acceleration"), scenario.sensing.torque_noise_std,
                                  scenario.time_step)
     systems = {"move_source": moves}
@@ -109,10 +129,16 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     contacts = builder.AddNamedSystem("contact_monitor", ContactMonitor(scenario.time_step))
     builder.Connect(plant.get_contact_results_output_port(), contacts.GetInputPort("contact_results"))
     damage = builder.AddNamedSystem("damage_monitor", DamageMonitor(card, scenario, workcell.X_WR, plant,
-                                                                    scenario.time_step))
+                                                                    DAMAGE_PERIOD))
     builder.Connect(plant.get_state_output_port(card.instance), damage.GetInputPort("card_state"))
     builder.Connect(plant.get_body_poses_output_port(), damage.GetInputPort("body_poses"))
     systems.update(contact_monitor=contacts, damage_monitor=damage)
+
+    # Logs at the WAM's 500 Hz (VectorLogSink is C++: almost free).
+    systems["loggers"] = {name: LogVectorOutput(port, builder, scenario.time_step) for name, port in (
+        ("measured_torque", torques.measured), ("expected_torque", torques.expected),
+        ("external_torque_estimate", torques.external), ("wam_state", wam_state),
+        ("desired_state", moves.GetOutputPort("desired_state")))}
 
     # Visualisation.
     if meshcat is not None:
@@ -145,7 +171,7 @@ def make_control_plant(scenario: Scenario) -> MultibodyPlant:
     """The controller's model: the arm and hand, with the card as one rigid body welded in the grasp (its
     4.7 g matters little, but a controller model should carry what the arm carries)."""
     plant = MultibodyPlant(time_step=0.0)
-    robot = add_wam_and_hand(plant, Parser(plant), register_geometry=False)
+    robot = add_wam_and_hand(plant, Parser(plant))
     c = scenario.card
     X_GC = X_GripCard(c)
     card = plant.AddRigidBody("card_rigid", robot.hand, SpatialInertia(

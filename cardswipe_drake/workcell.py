@@ -10,7 +10,8 @@ hydroelastic contact with it; the arm's primitives fall back to point contact.
 import dataclasses as dc
 
 import numpy as np
-from pydrake.geometry import AddRigidHydroelasticProperties, Box, ProximityProperties, Rgba
+from pydrake.geometry import (AddCompliantHydroelasticProperties, AddRigidHydroelasticProperties, Box,
+                              ProximityProperties)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
@@ -57,7 +58,7 @@ def add_workcell(plant: MultibodyPlant, config: ReaderConfig) -> Workcell:
     body = plant.AddRigidBody("reader_body", reader)
     plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WR)
     for name, size, centre in _reader_boxes(config):
-        _add_box(plant, body, name, size, centre, _BODY_GREY, config.friction, config.present)
+        _add_box(plant, body, name, size, centre, _BODY_GREY, config)
     head_size = (3.0e-3, 0.2e-3, 2 * config.head_window)
     X_RH = head_pose_in_reader(config)
     head_centre = X_RH.translation() + np.array([0.0, config.head_wall * head_size[1] / 2, 0.0])
@@ -68,7 +69,7 @@ def add_workcell(plant: MultibodyPlant, config: ReaderConfig) -> Workcell:
     plant.WeldFrames(plant.world_frame(), board.body_frame(), X_WR)
     z_board = config.depth - config.body_height - _BOARD_THICKNESS / 2
     _add_box(plant, board, "board", (_BOARD_SIZE, _BOARD_SIZE, _BOARD_THICKNESS), (0.0, 0.0, z_board), _BOARD_WOOD,
-             config.friction, config.present)
+             config)
     return Workcell(reader=reader, fixture=fixture, X_WR=X_WR, X_WH=X_WR @ X_RH)
 
 
@@ -84,12 +85,18 @@ def _reader_boxes(config: ReaderConfig):
     ]
 
 
-def _add_box(plant, body, name, size, centre, colour, friction, collide):
+def _add_box(plant, body, name, size, centre, colour, config: ReaderConfig):
     X = RigidTransform(np.asarray(centre, dtype=float))
     plant.RegisterVisualGeometry(body, X, Box(*size), f"{name}_visual",
-                                 colour if collide else np.append(colour[:3], 0.25))
-    if collide:
+                                 colour if config.present else np.append(colour[:3], 0.25))
+    if config.present:
         props = ProximityProperties()
-        AddRigidHydroelasticProperties(properties=props)
-        props.AddProperty("material", "coulomb_friction", CoulombFriction(friction, friction))
+        if config.hydroelastic_modulus > 0:
+            AddCompliantHydroelasticProperties(resolution_hint=1.0, hydroelastic_modulus=config.hydroelastic_modulus,
+                                               properties=props)
+            props.AddProperty("material", "hunt_crossley_dissipation", 5.0)
+            props.AddProperty("material", "relaxation_time", 0.01)
+        else:
+            AddRigidHydroelasticProperties(properties=props)
+        props.AddProperty("material", "coulomb_friction", CoulombFriction(config.friction, config.friction))
         plant.RegisterCollisionGeometry(body, X, Box(*size), f"{name}_collision", props)

@@ -5,6 +5,8 @@ chosen attempts of chosen phases, the reader reads or not). The planner never se
 difference, which is the point of keeping it free of Drake.
 """
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -361,3 +363,15 @@ def test_bad_report_is_rejected():
         planner.report({"constrained": False})
     with pytest.raises(PlannerInputError, match="outcome.read"):
         planner.report(MoveOutcome(read=None))
+
+
+def test_a_deep_copy_plans_independently_and_identically():
+    # Drake clones abstract state with copy.deepcopy, so a copied planner must behave the same.
+    planner = make_planner(seed=9)
+    planner.next_move()
+    planner.report(MoveOutcome())
+    twin = copy.deepcopy(planner)
+    a, b = planner.next_move(), twin.next_move()
+    np.testing.assert_array_equal(a.destination, b.destination)
+    planner.report(MoveOutcome(constrained=True))
+    assert twin.pending_move is b and len(twin.log) == 1 and len(planner.log) == 2

@@ -1,0 +1,118 @@
+"""`cardswipe`: a thin command line over the library. Every verb is one or two library calls."""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", metavar="F.yaml", help="scenario file layered over the packaged default")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one scenario value, e.g. --set reader.gap=0.0015 (repeatable)")
+
+
+def _visual_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat (localhost)")
+    p.add_argument("--record", metavar="F.html", help="write a self-contained Meshcat HTML replay")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+
+
+def _load(args):
+    from .scenario import load_scenario
+    return load_scenario(args.scenario, args.overrides)
+
+
+def _meshcat(args):
+    if not (getattr(args, "meshcat", False) or getattr(args, "record", None)):
+        return None
+    from .visualization import start_meshcat
+    meshcat = start_meshcat()
+    if args.meshcat:
+        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+    return meshcat
+
+
+def _print(summary: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(summary, indent=2, sort_keys=True))
+        return
+    width = max(len(k) for k in summary)
+    for key, value in summary.items():
+        if isinstance(value, float):
+            value = f"{value:.6g}"
+        elif isinstance(value, dict):
+            value = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in value.items())
+        print(f"{key:<{width}}  {value}")
+
+
+def cmd_simulate(args) -> int:
+    from .simulation import plan_motion, run_plan, scenario_for_motion
+    from .station import build_station
+    scenario = scenario_for_motion(_load(args), args.motion)
+    detector = None
+    if args.detector:
+        from .detector import BackgroundModel
+        detector = BackgroundModel.load(args.detector)
+    station = build_station(scenario, meshcat=_meshcat(args), detector=detector)
+    plan = plan_motion(station, args.motion, duration=args.duration)
+    summary = run_plan(station, plan, progress=not args.json, record_html=args.record)
+    summary["motion"] = args.motion
+    if args.record:
+        summary["record"] = str(Path(args.record).resolve())
+    _print(summary, args.json)
+    return 0
+
+
+def cmd_diagram(args) -> int:
+    from .scenario import load_scenario
+    from .station import build_station
+    from .visualization import write_diagram
+    station = build_station(load_scenario(args.scenario, args.overrides))
+    print(write_diagram(station.diagram, args.out))
+    return 0
+
+
+def cmd_view(args) -> int:
+    from .visualization import view_with_sliders
+    view_with_sliders(_load(args))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="cardswipe", description=__doc__)
+    verbs = parser.add_subparsers(dest="verb", required=True)
+
+    p = verbs.add_parser("simulate", help="run a scripted motion and print its summary")
+    _scenario_args(p)
+    p.add_argument("--motion", default="slot-swipe", choices=["hold", "free-swipe", "slot-swipe", "press-wall"])
+    p.add_argument("--duration", type=float, help="simulated seconds (default: the motion's own)")
+    p.add_argument("--detector", metavar="model.npz", help="stop moves that a background model finds constrained")
+    _visual_args(p)
+    p.set_defaults(run=cmd_simulate)
+
+    p = verbs.add_parser("diagram", help="draw the wired Diagram (GetGraphvizString)")
+    _scenario_args(p)
+    p.add_argument("--out", default="diagram.svg", metavar="F.svg|F.png")
+    p.set_defaults(run=cmd_diagram)
+
+    p = verbs.add_parser("view", help="pose the arm by hand with JointSliders in Meshcat (Ctrl-C ends)")
+    _scenario_args(p)
+    p.set_defaults(run=cmd_view)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from .scenario import ScenarioError
+    try:
+        return args.run(args)
+    except ScenarioError as e:
+        print(f"cardswipe: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

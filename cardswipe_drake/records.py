@@ -1,0 +1,433 @@
+"""The trial store: one SQLite file (`trials.sqlite`) per output folder.
+
+Each finished trial is written in a single transaction the moment it completes, so a run that
+is killed loses at most the trial in progress, and a restarted run asks `completed(condition)`
+which trial indices to skip. Nested data (joint vectors, extras, metadata) is JSON, never
+pickle, so the file stays readable by any SQLite client.
+
+Tables
+  trials  one row per trial, primary key (condition, trial_index)
+  moves   one row per move of a trial (phase attempts and returns), primary key
+          (condition, trial_index, move_index); the columns match `MoveRecord.to_dict()` of
+          `planner.py` (vectors as JSON lists, label NULL for returns / unlabelled moves)
+  meta    key -> JSON value: scenario YAML, seeds, machine, versions, schema version
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime
+import importlib.metadata
+import json
+import math
+import os
+import platform
+import sqlite3
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Optional
+
+import numpy as np
+
+DB_FILENAME = "trials.sqlite"
+SCHEMA_VERSION = 1
+
+META_SCHEMA_VERSION = "schema_version"
+META_SCENARIO_YAML = "scenario_yaml"
+META_SEEDS = "seeds"
+META_MACHINE = "machine"
+META_VERSIONS = "versions"
+
+MOVE_KEYS = ("move_index", "kind", "phase", "attempt_index", "origin", "destination",
+             "constrained", "read", "damaged", "label")
+OPTIONAL_MOVE_KEYS = ("final_q",)
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS trials (
+    condition         TEXT    NOT NULL,
+    trial_index       INTEGER NOT NULL CHECK (trial_index >= 0),
+    seed              INTEGER NOT NULL,
+    success           INTEGER NOT NULL CHECK (success IN (0, 1)),
+    read              INTEGER NOT NULL CHECK (read IN (0, 1)),
+    reason            TEXT    NOT NULL,
+    damaged           INTEGER NOT NULL CHECK (damaged IN (0, 1)),
+    bound_hit         INTEGER NOT NULL CHECK (bound_hit IN (0, 1)),
+    detector_firings  INTEGER NOT NULL,
+    n_moves           INTEGER NOT NULL,
+    max_bend_deg      REAL,
+    sim_time_s        REAL,
+    wall_time_s       REAL,
+    extra_json        TEXT    NOT NULL,
+    completed_at      TEXT    NOT NULL,
+    PRIMARY KEY (condition, trial_index)
+);
+CREATE TABLE IF NOT EXISTS moves (
+    condition         TEXT    NOT NULL,
+    trial_index       INTEGER NOT NULL,
+    move_index        INTEGER NOT NULL,
+    kind              TEXT    NOT NULL,
+    phase             TEXT    NOT NULL,
+    attempt_index     INTEGER NOT NULL,
+    origin_json       TEXT    NOT NULL,
+    destination_json  TEXT    NOT NULL,
+    final_q_json      TEXT,
+    constrained       INTEGER NOT NULL CHECK (constrained IN (0, 1)),
+    read              INTEGER NOT NULL CHECK (read IN (0, 1)),
+    damaged           INTEGER NOT NULL CHECK (damaged IN (0, 1)),
+    label             INTEGER CHECK (label IN (0, 1)),
+    PRIMARY KEY (condition, trial_index, move_index),
+    FOREIGN KEY (condition, trial_index) REFERENCES trials (condition, trial_index)
+);
+CREATE TABLE IF NOT EXISTS meta (
+    key         TEXT PRIMARY KEY,
+    value_json  TEXT NOT NULL
+);
+"""
+
+TRIAL_COLUMNS = ("condition", "trial_index", "seed", "success", "read", "reason", "damaged",
+                 "bound_hit", "detector_firings", "n_moves", "max_bend_deg", "sim_time_s",
+                 "wall_time_s", "extra_json", "completed_at")
+MOVE_COLUMNS = ("condition", "trial_index", "move_index", "kind", "phase", "attempt_index",
+                "origin_json", "destination_json", "final_q_json", "constrained", "read",
+                "damaged", "label")
+
+
+class RecordsInputError(ValueError):
+    """A trial record or metadata value is malformed."""
+
+
+class DuplicateTrialError(RecordsInputError):
+    """The store already holds this (condition, trial_index)."""
+
+
+def _json_default(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} is not JSON-serialisable")
+
+
+def to_json(value, field_name: str) -> str:
+    """JSON text for `value` (numpy arrays and scalars allowed); NaN and inf are refused."""
+    try:
+        return json.dumps(value, default=_json_default, allow_nan=False, sort_keys=True)
+    except (TypeError, ValueError) as error:
+        raise RecordsInputError(f"{field_name}: cannot be stored as JSON ({error})") from error
+
+
+def _optional_float(value, field_name: str) -> Optional[float]:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise RecordsInputError(f"{field_name}: expected a number or None, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise RecordsInputError(f"{field_name}: expected a finite number or None, got {value}")
+    return value
+
+
+def _int(value, field_name: str, minimum: Optional[int] = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise RecordsInputError(f"{field_name}: expected an integer, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise RecordsInputError(f"{field_name}: expected an integer >= {minimum}, got {value}")
+    return int(value)
+
+
+def _bool(value, field_name: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise RecordsInputError(f"{field_name}: expected a bool, got {value!r}")
+    return bool(value)
+
+
+@dataclass
+class TrialRecord:
+    """One finished trial (a card-swiping sequence) of one experimental condition.
+
+    moves: list of dicts with the keys of `MOVE_KEYS` (+ optional "final_q"), as produced by
+        `planner.SequenceResult.moves_as_dicts()`; vectors as lists of floats, radians.
+    max_bend_deg: largest hinge bend of the card during the trial, degrees (None if unknown).
+    extra: any further JSON-serialisable detail (e.g. read-failure cause).
+    """
+
+    condition: str
+    trial_index: int
+    seed: int
+    success: bool
+    read: bool
+    reason: str
+    damaged: bool = False
+    bound_hit: bool = False
+    detector_firings: int = 0
+    max_bend_deg: Optional[float] = None
+    sim_time_s: Optional[float] = None
+    wall_time_s: Optional[float] = None
+    moves: list = field(default_factory=list)
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def n_moves(self) -> int:
+        return len(self.moves)
+
+    @classmethod
+    def from_sequence_result(cls, condition: str, trial_index: int, seed: int, result,
+                             max_bend_deg: Optional[float] = None,
+                             sim_time_s: Optional[float] = None,
+                             wall_time_s: Optional[float] = None,
+                             extra: Optional[dict] = None) -> "TrialRecord":
+        """Builds a record from a `planner.SequenceResult` plus the physics-side numbers."""
+        return cls(condition=condition, trial_index=trial_index, seed=seed,
+                   success=result.success, read=result.read, reason=result.reason,
+                   damaged=result.damaged, bound_hit=result.bound_hit,
+                   detector_firings=result.detector_firings, max_bend_deg=max_bend_deg,
+                   sim_time_s=sim_time_s, wall_time_s=wall_time_s,
+                   moves=result.moves_as_dicts(), extra=dict(extra or {}))
+
+
+def _trial_row(record: TrialRecord) -> tuple:
+    if not isinstance(record, TrialRecord):
+        raise RecordsInputError(f"record: expected a TrialRecord, got {type(record).__name__}")
+    if not isinstance(record.condition, str) or not record.condition:
+        raise RecordsInputError(f"condition: expected a non-empty string, got {record.condition!r}")
+    if not isinstance(record.reason, str) or not record.reason:
+        raise RecordsInputError(f"reason: expected a non-empty string, got {record.reason!r}")
+    if not isinstance(record.extra, dict):
+        raise RecordsInputError(f"extra: expected a dict, got {type(record.extra).__name__}")
+    seed = _int(record.seed, "seed", minimum=0)
+    if seed >= 2 ** 63:
+        raise RecordsInputError(f"seed: expected an integer below 2**63 (SQLite), got {seed}")
+    completed_at = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    return (record.condition, _int(record.trial_index, "trial_index", minimum=0), seed,
+            _bool(record.success, "success"), _bool(record.read, "read"), record.reason,
+            _bool(record.damaged, "damaged"), _bool(record.bound_hit, "bound_hit"),
+            _int(record.detector_firings, "detector_firings", minimum=0), record.n_moves,
+            _optional_float(record.max_bend_deg, "max_bend_deg"),
+            _optional_float(record.sim_time_s, "sim_time_s"),
+            _optional_float(record.wall_time_s, "wall_time_s"),
+            to_json(record.extra, "extra"), completed_at)
+
+
+def _move_rows(record: TrialRecord) -> list[tuple]:
+    rows, seen = [], set()
+    for position, move in enumerate(record.moves):
+        where = f"moves[{position}]"
+        if not isinstance(move, Mapping):
+            raise RecordsInputError(f"{where}: expected a dict, got {type(move).__name__}")
+        missing = [key for key in MOVE_KEYS if key not in move]
+        if missing:
+            raise RecordsInputError(f"{where}: missing key(s) {missing}")
+        move_index = _int(move["move_index"], f"{where}.move_index", minimum=0)
+        if move_index in seen:
+            raise RecordsInputError(f"{where}.move_index: {move_index} appears twice")
+        seen.add(move_index)
+        label = move["label"]
+        if label is not None:
+            label = _bool(label, f"{where}.label")
+        final_q = move.get("final_q")
+        rows.append((
+            record.condition, record.trial_index, move_index, str(move["kind"]),
+            str(move["phase"]), _int(move["attempt_index"], f"{where}.attempt_index"),
+            to_json(move["origin"], f"{where}.origin"),
+            to_json(move["destination"], f"{where}.destination"),
+            None if final_q is None else to_json(final_q, f"{where}.final_q"),
+            _bool(move["constrained"], f"{where}.constrained"),
+            _bool(move["read"], f"{where}.read"), _bool(move["damaged"], f"{where}.damaged"),
+            label))
+    return rows
+
+
+def _move_from_row(row: sqlite3.Row) -> dict:
+    return {
+        "move_index": row["move_index"], "kind": row["kind"], "phase": row["phase"],
+        "attempt_index": row["attempt_index"], "origin": json.loads(row["origin_json"]),
+        "destination": json.loads(row["destination_json"]),
+        "final_q": None if row["final_q_json"] is None else json.loads(row["final_q_json"]),
+        "constrained": bool(row["constrained"]), "read": bool(row["read"]),
+        "damaged": bool(row["damaged"]),
+        "label": None if row["label"] is None else bool(row["label"]),
+    }
+
+
+class TrialStore:
+    """SQLite store of trials, moves and run metadata; see the module docstring.
+
+    Args:
+        path: the database file (created with its tables if missing). Use
+            `TrialStore.open_folder(out_dir)` for the conventional `out_dir/trials.sqlite`.
+    """
+
+    def __init__(self, path):
+        self._path = Path(path)
+        if self._path.is_dir():
+            raise RecordsInputError(
+                f"path: {self._path} is a folder; pass the database file or use open_folder()")
+        # isolation_level=None: transactions are opened explicitly, one per trial.
+        self._conn = sqlite3.connect(self._path, timeout=30.0, isolation_level=None)
+        self._conn.row_factory = sqlite3.Row
+        self._conn.execute("PRAGMA journal_mode=WAL")
+        self._conn.execute("PRAGMA synchronous=FULL")
+        self._conn.execute("PRAGMA foreign_keys=ON")
+        self._conn.executescript(_SCHEMA)
+        self._check_schema_version()
+
+    @classmethod
+    def open_folder(cls, folder) -> "TrialStore":
+        """Opens (creating the folder if needed) `folder/trials.sqlite`."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        return cls(folder / DB_FILENAME)
+
+    @property
+    def path(self) -> Path:
+        return self._path
+
+    def close(self) -> None:
+        self._conn.close()
+
+    def __enter__(self) -> "TrialStore":
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    # --- trials ------------------------------------------------------------------------------
+    def write_trial(self, record: TrialRecord) -> None:
+        """Commits one trial and its moves atomically; duplicates raise DuplicateTrialError."""
+        trial_row = _trial_row(record)
+        move_rows = _move_rows(record)
+        placeholders = ", ".join("?" * len(TRIAL_COLUMNS))
+        move_placeholders = ", ".join("?" * len(MOVE_COLUMNS))
+        self._conn.execute("BEGIN IMMEDIATE")
+        try:
+            self._conn.execute(
+                f"INSERT INTO trials ({', '.join(TRIAL_COLUMNS)}) VALUES ({placeholders})",
+                trial_row)
+            self._conn.executemany(
+                f"INSERT INTO moves ({', '.join(MOVE_COLUMNS)}) VALUES ({move_placeholders})",
+                move_rows)
+        except sqlite3.IntegrityError as error:
+            self._conn.execute("ROLLBACK")
+            if "UNIQUE" in str(error) or "PRIMARY KEY" in str(error):
+                raise DuplicateTrialError(
+                    f"trial_index: ({record.condition!r}, {record.trial_index}) is already "
+                    "stored") from error
+            raise RecordsInputError(f"record: rejected by the database ({error})") from error
+        except BaseException:
+            self._conn.execute("ROLLBACK")
+            raise
+        self._conn.execute("COMMIT")
+
+    def conditions(self) -> list[str]:
+        """Condition names that have at least one trial, sorted."""
+        rows = self._conn.execute("SELECT DISTINCT condition FROM trials ORDER BY condition")
+        return [row[0] for row in rows]
+
+    def completed(self, condition: str) -> list[int]:
+        """Sorted trial indices already stored for `condition` (what a resumed run skips)."""
+        rows = self._conn.execute(
+            "SELECT trial_index FROM trials WHERE condition = ? ORDER BY trial_index", (condition,))
+        return [row[0] for row in rows]
+
+    def load_trials(self, condition: str) -> list[TrialRecord]:
+        """All trials of `condition` ordered by trial_index, with their moves."""
+        trials = self._conn.execute(
+            "SELECT * FROM trials WHERE condition = ? ORDER BY trial_index", (condition,)).fetchall()
+        moves: dict[int, list[dict]] = {row["trial_index"]: [] for row in trials}
+        for row in self._conn.execute(
+                "SELECT * FROM moves WHERE condition = ? ORDER BY trial_index, move_index",
+                (condition,)):
+            moves[row["trial_index"]].append(_move_from_row(row))
+        return [TrialRecord(
+            condition=row["condition"], trial_index=row["trial_index"], seed=row["seed"],
+            success=bool(row["success"]), read=bool(row["read"]), reason=row["reason"],
+            damaged=bool(row["damaged"]), bound_hit=bool(row["bound_hit"]),
+            detector_firings=row["detector_firings"], max_bend_deg=row["max_bend_deg"],
+            sim_time_s=row["sim_time_s"], wall_time_s=row["wall_time_s"],
+            moves=moves[row["trial_index"]], extra=json.loads(row["extra_json"]))
+            for row in trials]
+
+    # --- metadata ----------------------------------------------------------------------------
+    def set_meta(self, key: str, value: Any) -> None:
+        """Stores one JSON-serialisable metadata value (replacing an earlier one)."""
+        self.update_meta({key: value})
+
+    def update_meta(self, values: Mapping[str, Any]) -> None:
+        """Stores several metadata values in one transaction."""
+        rows = []
+        for key, value in values.items():
+            if not isinstance(key, str) or not key:
+                raise RecordsInputError(f"meta key: expected a non-empty string, got {key!r}")
+            rows.append((key, to_json(value, f"meta[{key!r}]")))
+        self._conn.execute("BEGIN IMMEDIATE")
+        try:
+            self._conn.executemany(
+                "INSERT INTO meta (key, value_json) VALUES (?, ?) "
+                "ON CONFLICT (key) DO UPDATE SET value_json = excluded.value_json", rows)
+        except BaseException:
+            self._conn.execute("ROLLBACK")
+            raise
+        self._conn.execute("COMMIT")
+
+    def get_meta(self, key: str, default: Any = None) -> Any:
+        row = self._conn.execute("SELECT value_json FROM meta WHERE key = ?", (key,)).fetchone()
+        return default if row is None else json.loads(row[0])
+
+    def meta(self) -> dict[str, Any]:
+        return {row[0]: json.loads(row[1])
+                for row in self._conn.execute("SELECT key, value_json FROM meta ORDER BY key")}
+
+    # --- export ------------------------------------------------------------------------------
+    def export_csv(self, folder) -> dict[str, Path]:
+        """Writes trials.csv, moves.csv and meta.csv (raw table columns) into `folder`."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        queries = {
+            "trials": "SELECT * FROM trials ORDER BY condition, trial_index",
+            "moves": "SELECT * FROM moves ORDER BY condition, trial_index, move_index",
+            "meta": "SELECT * FROM meta ORDER BY key",
+        }
+        written = {}
+        for table, query in queries.items():
+            cursor = self._conn.execute(query)
+            path = folder / f"{table}.csv"
+            with open(path, "w", newline="", encoding="utf-8") as stream:
+                writer = csv.writer(stream)
+                writer.writerow([column[0] for column in cursor.description])
+                writer.writerows(cursor)
+            written[table] = path
+        return written
+
+    # --- internals ---------------------------------------------------------------------------
+    def _check_schema_version(self) -> None:
+        stored = self.get_meta(META_SCHEMA_VERSION)
+        if stored is None:
+            self.set_meta(META_SCHEMA_VERSION, SCHEMA_VERSION)
+        elif stored != SCHEMA_VERSION:
+            self.close()
+            raise RecordsInputError(
+                f"path: {self._path} has schema version {stored}, this code writes "
+                f"{SCHEMA_VERSION}")
+
+
+def _package_version(name: str) -> Optional[str]:
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def run_metadata(packages: Iterable[str] = ("drake", "numpy", "scikit-learn", "matplotlib",
+                                            "cardswipe-drake")) -> dict[str, Any]:
+    """Machine and software versions, for `TrialStore.update_meta` at the start of a run."""
+    return {
+        META_MACHINE: {
+            "platform": platform.platform(), "processor": platform.processor(),
+            "machine": platform.machine(), "cpu_count": os.cpu_count(),
+            "python": sys.version.split()[0],
+        },
+        META_VERSIONS: {name: _package_version(name) for name in packages},
+    }

@@ -1,0 +1,166 @@
+"""Scripted motions through the station, and the summary a run reports.
+
+Motions are described by the card's bottom-edge midpoint in the reader frame R (README, Geometry):
+  hold        the card held still 6 cm in front of the slot.
+  free-swipe  the slot-swipe path in mid-air, the reader moved away (the paper's calibration movement).
+  slot-swipe  the card starts inserted at the top of the slot and slides through it top-down.
+  press-wall  the card in the slot, the hand driven sideways so the card presses into the head's wall.
+"""
+
+import dataclasses as dc
+import time
+from typing import Dict, Optional
+
+import numpy as np
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.framework import DiagramBuilder
+from tqdm import tqdm
+
+from .poses import card_pose_in_world, polyline_trajectory, solve_card_pose, straight_line_trajectory
+from .robot import WAM_HOME
+from .scenario import Scenario, apply_override
+
+MOTIONS = ("hold", "free-swipe", "slot-swipe", "press-wall")
+SETTLE_TIME = 0.2  # s before a motion starts, so every run begins at rest
+# A person swipes with the card's edge just above the slot floor ("flush with the bottom of the card reader",
+# paper §I) and its stripe rubbing the head, as a reader's spring-loaded head keeps it: the card's face is aimed
+# 0.08 mm into the head's wall (0.3 mm from the slot's centre line; the card's face is 0.38 mm from its own).
+SEATED_HEIGHT = 0.1e-3  # m
+HEAD_SIDE_AIM = 0.3e-3  # m toward the head wall
+HOVER_HEIGHT = 1.0e-3  # m: where a slide starts, clear of the floor
+PRESS_TIME = 0.1  # s to settle the edge onto the floor before sliding
+
+
+@dc.dataclass(frozen=True)
+class MotionPlan:
+    """A motion, resolved into a start configuration and a joint trajectory."""
+
+    name: str
+    q_initial: np.ndarray
+    trajectory: object  # PiecewisePolynomial, or None to hold
+    duration: float  # total simulated time, s
+
+
+def scenario_for_motion(scenario: Scenario, motion: str) -> Scenario:
+    """free-swipe happens in mid-air: the reader's collision geometry is removed (paper Fig. 3a)."""
+    if motion not in MOTIONS:
+        raise ValueError(f"motion {motion!r}: expected one of {', '.join(MOTIONS)}")
+    return apply_override(scenario, "reader.present=false") if motion == "free-swipe" else scenario
+
+
+def slot_path(scenario: Scenario, direction: str = "down", offset=(0.0, 0.0)):
+    """Start and end of a slide in R: the card's centre from one end of the reader to past the other, the
+    bottom edge just above the floor. `offset` (m): (across the gap y_R, height z_R) aim error."""
+    half = scenario.reader.body_length / 2
+    sign = 1.0 if direction == "down" else -1.0
+    y = scenario.reader.head_wall * HEAD_SIDE_AIM + offset[0]
+    start = np.array([sign * half, y, SEATED_HEIGHT + offset[1]])
+    end = np.array([-sign * (half + 2e-3), y, SEATED_HEIGHT + offset[1]])
+    return start, end
+
+
+def plan_motion(station, motion: str, duration: Optional[float] = None, speed: float = 0.3) -> MotionPlan:
+    """Resolves a named motion into joint space with InverseKinematics."""
+    s = station.scenario
+    if motion == "hold":
+        q0 = solve_card_pose(station, card_pose_in_world(station, [0.0, 0.0, 0.06]), WAM_HOME)
+        return MotionPlan(motion, q0, None, duration or 2.0)
+    if motion in ("slot-swipe", "free-swipe"):
+        start, end = slot_path(s)
+        hover = start + [0.0, 0.0, HOVER_HEIGHT - start[2]]
+        q0 = solve_card_pose(station, card_pose_in_world(station, hover), WAM_HOME)
+        travel_time = float(np.linalg.norm(end - start) / speed)
+        trajectory = polyline_trajectory(station, [hover, start, end], [PRESS_TIME, travel_time], SETTLE_TIME, q0)
+        return MotionPlan(motion, q0, trajectory, duration or SETTLE_TIME + PRESS_TIME + travel_time + 0.3)
+    if motion == "press-wall":
+        start = np.array([0.0, 0.0, SEATED_HEIGHT])
+        # Toward the head's wall by 8 mm at the bottom edge: the slot holds the edge, so the card must bend.
+        end = start + [0.0, s.reader.head_wall * 8e-3, 0.0]
+        q0 = solve_card_pose(station, card_pose_in_world(station, start), WAM_HOME)
+        trajectory = straight_line_trajectory(station, start, end, 1.0, SETTLE_TIME, q0)
+        return MotionPlan(motion, q0, trajectory, duration or SETTLE_TIME + 1.5)
+    raise ValueError(f"motion {motion!r}: expected one of {', '.join(MOTIONS)}")
+
+
+def make_simulator(station, q_initial, seed: Optional[int] = None) -> Simulator:
+    """A Simulator at rest at q_initial (flat card), noise seeded from the scenario (or `seed`)."""
+    from pydrake.common import RandomGenerator
+    simulator = Simulator(station.diagram)
+    context = simulator.get_mutable_context()
+    station.diagram.SetRandomContext(context, RandomGenerator(station.scenario.seed if seed is None else seed))
+    plant_context = station.plant.GetMyMutableContextFromRoot(context)
+    station.plant.SetPositions(plant_context, station.wam, q_initial)
+    station.plant.SetVelocities(plant_context, station.wam, np.zeros(7))
+    moves = station.systems["move_source"]
+    moves.ResetTo(moves.GetMyMutableContextFromRoot(context), q_initial)
+    # The controller's (unused, ki = 0) integral state is the only continuous state: explicit Euler at the
+    # plant's step costs one derivative evaluation per step instead of an error-controlled integrator's three.
+    ResetIntegratorFromFlags(simulator, "explicit_euler", station.scenario.time_step)
+    simulator.Initialize()
+    return simulator
+
+
+def run_plan(station, plan: MotionPlan, progress: bool = False, record_html: Optional[str] = None,
+             simulator: Optional[Simulator] = None) -> Dict:
+    """Simulates a MotionPlan and returns the run summary (see summarize)."""
+    simulator = simulator or make_simulator(station, plan.q_initial)
+    context = simulator.get_mutable_context()
+    moves = station.systems["move_source"]
+    if plan.trajectory is not None:
+        moves.SetTrajectory(moves.GetMyMutableContextFromRoot(context), plan.trajectory)
+    if station.meshcat is not None and record_html:
+        station.meshcat.StartRecording(frames_per_second=50.0)
+    wall_start = time.perf_counter()
+    advance(simulator, context.get_time() + plan.duration, station, progress=progress, label=plan.name)
+    wall = time.perf_counter() - wall_start
+    if station.meshcat is not None and record_html:
+        station.meshcat.StopRecording()
+        station.meshcat.PublishRecording()
+        with open(record_html, "w") as f:
+            f.write(station.meshcat.StaticHtml())
+    return summarize(station, context, plan.duration, wall)
+
+
+def advance(simulator: Simulator, t_final: float, station=None, progress: bool = False, label: str = "simulate",
+            chunk: float = 0.05) -> None:
+    """AdvanceTo in chunks, with a tqdm bar when asked; raises SimulationDiverged as soon as the plant's state
+    is no longer finite (checked every chunk when `station` is given)."""
+    context = simulator.get_context()
+    plant_context = station.plant.GetMyContextFromRoot(context) if station is not None else None
+    bar = tqdm(total=round(t_final - context.get_time(), 3), unit="sim s", desc=label, disable=not progress,
+               leave=False)
+    while context.get_time() < t_final - 1e-9:
+        t_next = min(t_final, context.get_time() + chunk)
+        before = context.get_time()
+        simulator.AdvanceTo(t_next)
+        bar.update(round(t_next - before, 3))
+        if plant_context is not None and not np.all(np.isfinite(
+                station.plant.GetPositionsAndVelocities(plant_context))):
+            raise SimulationDiverged(f"the state became non-finite by t = {context.get_time():.3f} s")
+    bar.close()
+
+
+class SimulationDiverged(RuntimeError):
+    """The plant's state became NaN or infinite."""
+
+
+def summarize(station, context, sim_time: float, wall_time: float) -> Dict:
+    """The run summary with stable snake_case keys (the CLI's --json)."""
+    d = station.diagram
+    contact = d.GetOutputPort("contact_stats").Eval(context)
+    damage = d.GetOutputPort("damage").Eval(context)
+    summary = dict(
+        sim_time_s=float(sim_time),
+        wall_time_s=float(wall_time),
+        realtime_factor=float(sim_time / wall_time) if wall_time > 0 else float("inf"),
+        time_step_s=station.scenario.time_step,
+        contact_model=f"{station.scenario.contact_model} ({station.scenario.discrete_contact_approximation})",
+        hydroelastic_contact_steps=int(contact[0]),
+        point_contact_steps=int(contact[4]),
+        peak_contact_force_n=float(contact[1]),
+        first_contact_time_s=None if np.isnan(contact[2]) else float(contact[2]),
+        max_bend_deg=dict(height=float(damage[1]), length=float(damage[2])),
+        card_left_gap=bool(damage[3]),
+        damaged=bool(damage[0]),
+    )
+    return summary

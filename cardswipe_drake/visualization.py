@@ -1,0 +1,75 @@
+"""Meshcat (Drake's own, bound to localhost), diagram pictures, and the hand-posing view."""
+
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatParams
+
+
+def start_meshcat(port=None) -> Meshcat:
+    """Drake's Meshcat server, listening on localhost only."""
+    return Meshcat(MeshcatParams(host="localhost", port=port))
+
+
+def write_diagram(diagram, out: str, max_depth: int = 1) -> str:
+    """Writes the Diagram's Graphviz picture to out (.svg, .png or .dot); returns the path."""
+    out_path = Path(out)
+    dot = diagram.GetGraphvizString(max_depth=max_depth)
+    fmt = out_path.suffix.lstrip(".").lower()
+    if fmt == "dot":
+        out_path.write_text(dot)
+        return str(out_path)
+    if fmt not in ("svg", "png", "pdf"):
+        raise ValueError(f"--out {out}: expected a .svg, .png, .pdf or .dot file name")
+    if shutil.which("dot") is None:
+        raise RuntimeError("Graphviz's `dot` is not installed (apt-get install graphviz), or write a .dot file")
+    subprocess.run(["dot", f"-T{fmt}", "-o", str(out_path)], input=dot.encode(), check=True)
+    return str(out_path)
+
+
+def view_with_sliders(scenario, print_period: float = 0.5) -> None:
+    """The scene in Meshcat with JointSliders for the WAM, printing the card's bottom-edge midpoint in the
+    reader frame as the arm is posed (the paper's experimenter backdrove the arm to place the card)."""
+    from pydrake.multibody.meshcat import JointSliders
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.geometry import MeshcatVisualizer
+    from pydrake.systems.framework import DiagramBuilder
+
+    from .card import add_card
+    from .robot import WAM_HOME, add_wam_and_hand
+    from .workcell import add_workcell
+
+    meshcat = start_meshcat()
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
+    robot = add_wam_and_hand(plant, Parser(plant))
+    card = add_card(plant, scenario.card, plant.GetFrameByName("card_grip", robot.hand))
+    workcell = add_workcell(plant, scenario.reader)
+    plant.Finalize()
+    MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    q_default = np.zeros(plant.num_positions())
+    q_default[:7] = WAM_HOME
+    sliders = builder.AddSystem(JointSliders(meshcat, plant, initial_value=q_default))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    edge = plant.GetBodyByName("card_top", card.instance).body_frame()
+    print(f"Meshcat: {meshcat.web_url()}  (Ctrl-C to stop)")
+    last = 0.0
+    try:
+        while True:
+            q = sliders.get_output_port().Eval(sliders.GetMyContextFromRoot(context))
+            plant.SetPositions(plant_context, q)
+            diagram.ForcedPublish(context)
+            if time.time() - last > print_period:
+                p_R = workcell.X_WR.inverse() @ plant.CalcRelativeTransform(plant_context, plant.world_frame(),
+                                                                             edge).translation()
+                print(f"card bottom-edge midpoint in R [mm]: {np.round(1e3 * p_R, 1)}   q = {np.round(q[:7], 3)}")
+                last = time.time()
+            time.sleep(0.05)
+    except KeyboardInterrupt:
+        pass

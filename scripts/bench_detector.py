@@ -1,0 +1,167 @@
+#!/usr/bin/env python3
+"""Timing of the constraint detector (paper §IV) without a station.
+
+Measures, best of --repeats with time.perf_counter:
+  fit        BackgroundModel.fit on n synthetic free-space torques (paper: n = 37790, 75.58 s at 500 Hz)
+  classify   BackgroundModel.classify of those n torques (vectorised eq. 10)
+  update     the ConstraintDetector's 500 Hz update in a Simulator, as wall time per simulated sample: a
+             ConstantVectorSource alone, with an empty 500 Hz Python LeafSystem (the dispatch floor), and with
+             the detector (move_index unconnected / connected; torque inside / outside S).
+
+    python scripts/bench_detector.py            # table
+    python scripts/bench_detector.py --json     # the same numbers as JSON on stdout
+
+The in-station comparison (detector inside the full station diagram) is `bench_in_diagram`, to be added.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
+
+from cardswipe_drake.detector import NUM_JOINTS, BackgroundModel, ConstraintDetector
+
+PAPER_N = 37790
+SAMPLE_PERIOD = 0.002
+
+
+def synthetic_calibration_torques(n: int = PAPER_N, seed: int = 0) -> np.ndarray:
+    """Free-space-like torques (n × 7, N·m): gravity offsets, two slow swipe sinusoids mixed into all joints,
+    a faster small one and sensor noise; fixed seed, so every run times the same data."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * SAMPLE_PERIOD
+    offsets = np.array([0.5, 18.0, 0.8, 6.0, 0.3, 0.4, 0.05])
+    swipes = np.stack([np.sin(2 * np.pi * 0.37 * t), np.cos(2 * np.pi * 0.23 * t + 0.4),
+                       0.2 * np.sin(2 * np.pi * 1.9 * t)], axis=1)
+    mixing = rng.normal(scale=[[3.0], [2.0], [1.0]], size=(3, NUM_JOINTS))
+    noise = rng.normal(scale=0.15, size=(n, NUM_JOINTS))
+    return offsets + swipes @ mixing + noise
+
+
+def best_time(function, repeats: int) -> float:
+    """Best wall time of `repeats` calls, s."""
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+class _EmptyPeriodicSystem(LeafSystem):
+    """A 500 Hz Python update that does nothing: the cost of Drake calling into Python at all."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("torque", NUM_JOINTS)
+        self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(SAMPLE_PERIOD, 0.0, self._UpdateNothing)
+
+    def _UpdateNothing(self, context, discrete_state):
+        pass
+
+
+def _per_sample_microseconds(make_system, torque: np.ndarray, steps: int, repeats: int,
+                             connect_move_index: bool = False) -> float:
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource(torque))
+    if make_system is not None:
+        system = builder.AddSystem(make_system())
+        builder.Connect(source.get_output_port(), system.GetInputPort("torque"))
+        if connect_move_index:
+            move = builder.AddSystem(ConstantVectorSource([0.0]))
+            builder.Connect(move.get_output_port(), system.GetInputPort("move_index"))
+    simulator = Simulator(builder.Build())
+
+    def run():
+        simulator.get_mutable_context().SetTime(0.0)
+        simulator.Initialize()
+        simulator.AdvanceTo(steps * SAMPLE_PERIOD)
+
+    return 1e6 * best_time(run, repeats) / steps
+
+
+def bench_update(model: BackgroundModel, inside: np.ndarray, outside: np.ndarray, steps: int,
+                 repeats: int) -> dict:
+    """Wall µs per simulated 2 ms sample for each diagram variant."""
+    detector = lambda: ConstraintDetector(model, period=SAMPLE_PERIOD)  # noqa: E731
+    return {
+        "source only (no Python system)": _per_sample_microseconds(None, inside, steps, repeats),
+        "+ empty 500 Hz LeafSystem": _per_sample_microseconds(_EmptyPeriodicSystem, inside, steps, repeats),
+        "+ detector, torque in S": _per_sample_microseconds(detector, inside, steps, repeats),
+        "+ detector, torque outside S (latched)": _per_sample_microseconds(detector, outside, steps, repeats),
+        "+ detector, move_index connected": _per_sample_microseconds(detector, inside, steps, repeats,
+                                                                     connect_move_index=True),
+    }
+
+
+def bench_in_diagram(*args, **kwargs):
+    """Hook: the detector's cost inside the full station diagram (with and without it). Not written yet."""
+    raise NotImplementedError("bench_in_diagram: the in-station comparison is to be added with the station")
+
+
+def run_benchmarks(n: int, steps: int, repeats: int) -> dict:
+    T = synthetic_calibration_torques(n)
+    model = BackgroundModel.fit(T)
+    inside = T[n // 2]
+    outside = model.mean + (3.0 / model.delta) * np.abs(model.project(T)).max() * model.components[0]
+    per_sample_count = min(n, 2000)
+    return {
+        "machine": f"{platform.machine()} {platform.python_implementation()} {platform.python_version()}",
+        "n": n,
+        "cells": len(model.cells),
+        "explained_variance_first_two": float(model.explained_variance_ratio[:2].sum()),
+        "fit_ms": 1e3 * best_time(lambda: BackgroundModel.fit(T), repeats),
+        "classify_ms": 1e3 * best_time(lambda: model.classify(T), repeats),
+        "is_constrained_us_per_sample": 1e6 * best_time(
+            lambda: [model.is_constrained(tau) for tau in T[:per_sample_count]], max(1, repeats // 2))
+        / per_sample_count,
+        "update_steps": steps,
+        "update_us_per_sample": bench_update(model, inside, outside, steps, repeats),
+    }
+
+
+def format_table(results: dict) -> str:
+    lines = [
+        f"constraint detector benchmark ({results['machine']}), best of repeats",
+        f"  calibration: n = {results['n']}, |S| = {results['cells']}, "
+        f"PC1+PC2 = {100 * results['explained_variance_first_two']:.1f}% of variance",
+        "",
+        f"  {'what':48s} {'time':>12s}",
+        f"  {'BackgroundModel.fit (n torques)':48s} {results['fit_ms']:9.2f} ms",
+        f"  {'BackgroundModel.classify (n torques)':48s} {results['classify_ms']:9.2f} ms",
+        f"  {'BackgroundModel.is_constrained (one torque)':48s} {results['is_constrained_us_per_sample']:9.2f} µs",
+        "",
+        f"  per simulated 2 ms sample, {results['update_steps']} samples:",
+    ]
+    updates = results["update_us_per_sample"]
+    baseline = updates["source only (no Python system)"]
+    for name, microseconds in updates.items():
+        lines.append(f"  {name:48s} {microseconds:9.2f} µs  (+{microseconds - baseline:.2f})")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--n", type=int, default=PAPER_N, help="calibration torques (default: the paper's 37790)")
+    parser.add_argument("--steps", type=int, default=5000, help="simulated 2 ms samples per update run")
+    parser.add_argument("--repeats", type=int, default=5, help="repeats; the best is reported")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    args = parser.parse_args(argv)
+    if args.n < 2 or args.steps < 1 or args.repeats < 1:
+        parser.error("--n must be >= 2, --steps and --repeats >= 1")
+    results = run_benchmarks(args.n, args.steps, args.repeats)
+    print(json.dumps(results, indent=2) if args.json else format_table(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

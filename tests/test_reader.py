@@ -1,0 +1,448 @@
+"""Tests of the card reader (cardswipe_drake/reader.py).
+
+ReadModel tests are kinematic: the stripe's trajectory past the head is scripted (no arm, no plant), so each
+reason can be produced on purpose. Expected values come from the scripts (the speeds and positions we put in),
+never from the model's own output.
+
+CardReaderOracle tests run the real LeafSystem in a Simulator. The card's body poses come from a small scripted
+source system (a stand-in for MultibodyPlant's body_poses port: a rigid card moved kinematically along the slot),
+so these test the geometry and the wiring, not contact physics.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+from cardswipe_drake.reader import (INCOMPLETE, LOST_CONTACT, MISSED_SLOT, REVERSED, STOPPED, TOO_FAST, TOO_SLOW,
+                                    WRONG_ORIENTATION, CardReaderOracle, ReaderSegment, ReaderSpec, ReaderSpecError,
+                                    ReadModel, StripeSpec)
+
+DT = 0.002
+STRIPE = StripeSpec()
+SPEC = ReaderSpec()
+A, B = STRIPE.region_start_x, STRIPE.region_end_x  # the encoded region along x_C
+GOOD_GAP = 0.05e-3  # m: the stripe pressed lightly against the head
+OUTSIDE = 40e-3  # m: |u| beyond the encoded region at either end, still on the card (|x_C| < 42.8 mm)
+
+
+# ----------------------------------------------------------------------------------------------- scripting
+def path(u0, *legs):
+    """u values every DT from u0 through legs of (target, speed > 0): each leg moves at exactly its speed
+    and ends on the first step at or past its target (so the speed never has a short step)."""
+    us = [u0]
+    for target, speed in legs:
+        d = 1.0 if target > us[-1] else -1.0
+        while d * (target - us[-1]) > 0:
+            us.append(us[-1] + d * speed * DT)
+    return us
+
+
+def dwell(u, duration):
+    return [u] * int(round(duration / DT))
+
+
+def feed(model, us, t0=0.0, gap=GOOD_GAP, offset=0.0, facing=True, in_slot=True, x_up=-1.0):
+    """Steps the model through u values; gap/offset/facing/in_slot are scalars or same-length sequences.
+    Returns the time after the last step."""
+    n = len(us)
+
+    def at(value, i):
+        return value[i] if isinstance(value, (list, tuple, np.ndarray)) else value
+
+    for i in range(n):
+        model.step(t0 + i * DT, us[i], at(gap, i), at(offset, i), at(facing, i), at(in_slot, i), x_up)
+    return t0 + n * DT
+
+
+def full_pass(direction, speed):
+    """A card parked on its leading zeros, swiped at constant speed over the whole region, then parked."""
+    start, end = (-OUTSIDE, OUTSIDE) if direction > 0 else (OUTSIDE, -OUTSIDE)
+    us = path(start, (end, speed))
+    return dwell(start, 0.05) + us + dwell(us[-1], 0.05)
+
+
+def only_attempt(model):
+    attempts = model.attempts
+    assert len(attempts) == 1, attempts
+    return attempts[0]
+
+
+# ------------------------------------------------------------------------------------------- reads
+def test_top_down_pass_reads_and_releases_the_message():
+    model = ReadModel(STRIPE, SPEC)
+    # x_up = -1: x_C points down the slot, so u decreasing means the card moves down (top-down).
+    feed(model, full_pass(-1, 0.3), x_up=-1.0)
+    assert model.read and model.message == STRIPE.message
+    attempt = only_attempt(model)
+    assert attempt.reason is None and attempt.direction == -1 and attempt.slide == "top_down"
+    assert attempt.speed_min == pytest.approx(0.3, rel=0.02)
+    assert attempt.speed_max == pytest.approx(0.3, rel=0.02)
+    assert attempt.speed_mean == pytest.approx(0.3, rel=0.02)
+    assert model.last_reason is None
+
+
+def test_bottom_up_pass_reads():
+    model = ReadModel(STRIPE, SPEC)
+    feed(model, full_pass(+1, 0.3), x_up=-1.0)
+    assert model.read and model.message == STRIPE.message
+    attempt = only_attempt(model)
+    assert attempt.direction == +1 and attempt.slide == "bottom_up"
+
+
+def test_message_is_released_only_when_the_whole_region_has_passed():
+    model = ReadModel(STRIPE, SPEC)
+    us = full_pass(+1, 0.3)
+    last_inside = max(i for i, u in enumerate(us) if u <= B)
+    feed(model, us[:last_inside + 1])
+    assert not model.read and model.message is None and model.attempts == []
+    feed(model, us[last_inside + 1:], t0=(last_inside + 1) * DT)
+    assert model.read and model.message == STRIPE.message
+
+
+def test_slow_but_valid_pass_reads():
+    model = ReadModel(STRIPE, SPEC)
+    feed(model, full_pass(+1, 1.1 * SPEC.speed_min))
+    assert model.read, model.attempts
+
+
+def test_fast_but_valid_pass_reads():
+    model = ReadModel(STRIPE, SPEC)
+    feed(model, full_pass(-1, 0.95 * SPEC.speed_max))
+    assert model.read, model.attempts
+
+
+def test_noise_on_u_and_a_card_parked_before_the_pass_are_tolerated():
+    rng = np.random.default_rng(7)
+    model = ReadModel(STRIPE, SPEC)
+    # Parked 3 mm before the region for 0.3 s, then swiped; 20 um of position noise throughout.
+    us = dwell(A - 3e-3, 0.3) + path(A - 3e-3, (OUTSIDE, 0.25))
+    us += dwell(us[-1], 0.05)
+    noisy = list(np.asarray(us) + rng.normal(0.0, 20e-6, len(us)))
+    feed(model, noisy)
+    assert model.read
+    assert len(model.attempts) == 1
+
+
+def test_card_parked_on_the_first_millimetre_of_the_region_then_swiped_reads():
+    rng = np.random.default_rng(11)
+    model = ReadModel(STRIPE, SPEC)
+    # It slid in from its leading zeros and stopped 0.4 mm into the region (before start_travel).
+    us = path(-OUTSIDE, (A + 0.4e-3, 0.1))
+    us += dwell(us[-1], 0.3)
+    swipe_starts = len(us) * DT
+    us += path(us[-1], (OUTSIDE, 0.3))
+    us += dwell(us[-1], 0.05)
+    feed(model, list(np.asarray(us) + rng.normal(0.0, 20e-6, len(us))))
+    attempt = only_attempt(model)
+    assert attempt.reason is None, attempt
+    # The attempt is the swipe: the time parked is not part of it.
+    assert swipe_starts - 2 * DT <= attempt.t_start <= swipe_starts + 2 * DT
+    assert attempt.speed_max == pytest.approx(0.3, rel=0.05)
+
+
+def test_dithering_at_the_region_edge_is_not_an_attempt():
+    rng = np.random.default_rng(3)
+    model = ReadModel(STRIPE, SPEC)
+    # The card sits right on the region's start (noise takes it in and out), is pulled back, then swiped.
+    us = dwell(A, 0.4)
+    us = list(np.asarray(us) + rng.normal(0.0, 50e-6, len(us)))
+    us += path(us[-1], (-OUTSIDE, 0.05))
+    us += dwell(us[-1], 0.05) + path(us[-1], (OUTSIDE, 0.4))
+    feed(model, us)
+    assert model.read
+    assert len(model.attempts) == 1
+
+
+def test_speed_profile_is_measured_for_a_two_speed_pass():
+    model = ReadModel(STRIPE, SPEC)
+    mid = 0.0
+    us = dwell(-OUTSIDE, 0.05) + path(-OUTSIDE, (mid, 0.2), (OUTSIDE, 0.5))
+    us += dwell(us[-1], 0.05)
+    feed(model, us)
+    attempt = only_attempt(model)
+    assert attempt.reason is None
+    assert attempt.speed_min == pytest.approx(0.2, rel=0.03)
+    assert attempt.speed_max == pytest.approx(0.5, rel=0.03)
+    # Net speed over the pass: the pass runs from the region's start to just past its end.
+    expected_mean = (B - A) / ((mid - A) / 0.2 + (B - mid) / 0.5)
+    assert attempt.speed_mean == pytest.approx(expected_mean, rel=0.05)
+
+
+def test_read_is_latched_through_later_failures_until_reset():
+    model = ReadModel(STRIPE, SPEC)
+    t = feed(model, full_pass(+1, 0.3))
+    feed(model, path(OUTSIDE, (-OUTSIDE, 2.5 * SPEC.speed_max)), t0=t)  # a second, too-fast pass
+    assert model.read and model.message == STRIPE.message
+    assert [a.reason for a in model.attempts] == [None, TOO_FAST]
+    model.reset()
+    assert not model.read and model.message is None and model.attempts == []
+
+
+# ------------------------------------------------------------------------------------------- reasons
+def test_too_slow():
+    model = ReadModel(STRIPE, SPEC)
+    feed(model, full_pass(+1, 0.8 * SPEC.speed_min))
+    attempt = only_attempt(model)
+    assert attempt.reason == TOO_SLOW and not model.read and model.message is None
+    assert attempt.speed_max == pytest.approx(0.8 * SPEC.speed_min, rel=0.03)
+
+
+def test_too_slow_for_a_stretch_in_mid_pass():
+    model = ReadModel(STRIPE, SPEC)
+    slow = 0.6 * SPEC.speed_min
+    us = dwell(-OUTSIDE, 0.05) + path(-OUTSIDE, (-10e-3, 0.3), (0.0, slow), (OUTSIDE, 0.3))
+    feed(model, us)
+    attempt = only_attempt(model)
+    assert attempt.reason == TOO_SLOW and not model.read
+    assert attempt.speed_min == pytest.approx(slow, rel=0.05)
+
+
+def test_too_fast():
+    model = ReadModel(STRIPE, SPEC)
+    feed(model, full_pass(-1, 1.1 * SPEC.speed_max))
+    attempt = only_attempt(model)
+    assert attempt.reason == TOO_FAST and not model.read and model.message is None
+    assert attempt.speed_max == pytest.approx(1.1 * SPEC.speed_max, rel=0.03)
+
+
+def test_stopped_mid_pass_and_the_rest_of_that_pass_is_no_new_attempt():
+    model = ReadModel(STRIPE, SPEC)
+    us = dwell(-OUTSIDE, 0.05) + path(-OUTSIDE, (0.0, 0.3))
+    us += dwell(us[-1], 0.1) + path(us[-1], (OUTSIDE, 0.3))
+    feed(model, us)
+    assert only_attempt(model).reason == STOPPED and not model.read
+
+
+def test_reversed_mid_pass():
+    model = ReadModel(STRIPE, SPEC)
+    us = dwell(-OUTSIDE, 0.05) + path(-OUTSIDE, (5e-3, 0.3), (-OUTSIDE, 0.3))
+    feed(model, us)
+    assert only_attempt(model).reason == REVERSED and not model.read
+
+
+def test_lost_contact_when_the_stripe_lifts_off_the_head():
+    model = ReadModel(STRIPE, SPEC)
+    us = full_pass(+1, 0.3)
+    gaps = [2 * SPEC.max_stripe_gap if abs(u) < 1.5e-3 else GOOD_GAP for u in us]  # ~10 ms off the head
+    feed(model, us, gap=gaps)
+    assert only_attempt(model).reason == LOST_CONTACT and not model.read
+
+
+def test_lost_contact_when_the_card_rides_up_off_the_track_and_back():
+    model = ReadModel(STRIPE, SPEC)
+    us = full_pass(-1, 0.3)
+    offsets = [-2 * SPEC.head_window if abs(u) < 3e-3 else 0.0 for u in us]
+    feed(model, us, offset=offsets)
+    assert only_attempt(model).reason == LOST_CONTACT and not model.read
+
+
+def test_wrong_orientation():
+    model = ReadModel(STRIPE, SPEC)
+    # Flipped, the stripe is on the far face: a card's thickness (0.76 mm) from the head.
+    feed(model, full_pass(+1, 0.3), gap=0.81e-3, facing=False)
+    assert only_attempt(model).reason == WRONG_ORIENTATION and not model.read
+
+
+def test_incomplete_when_the_card_is_withdrawn_mid_pass():
+    model = ReadModel(STRIPE, SPEC)
+    # Half-way along, the card is pulled up out of the slot at 0.3 m/s (0.6 mm a step) while still sliding:
+    # off the track, then (its bottom edge above the head, 9.855 mm up) no longer over the head at all.
+    us = dwell(-OUTSIDE, 0.05) + path(-OUTSIDE, (OUTSIDE, 0.3))
+    i_pull = next(i for i, u in enumerate(us) if u >= 0.0)
+    lift = [max(0.0, 0.6e-3 * (i - i_pull)) for i in range(len(us))]
+    us = [u if h < 9.855e-3 else math.nan for u, h in zip(us, lift)]
+    feed(model, us, offset=[-h for h in lift], in_slot=[h < SPEC.slot_depth for h in lift])
+    assert only_attempt(model).reason == INCOMPLETE and not model.read
+
+
+def test_incomplete_when_the_episode_ends_mid_pass():
+    model = ReadModel(STRIPE, SPEC)
+    t = feed(model, dwell(-OUTSIDE, 0.05) + path(-OUTSIDE, (0.0, 0.3)))
+    assert model.attempts == [] and model.in_pass
+    model.finish(t)
+    assert only_attempt(model).reason == INCOMPLETE
+
+
+def test_incomplete_when_the_pass_begins_inside_the_region():
+    model = ReadModel(STRIPE, SPEC)
+    # Inserted into the slot with the head already half-way along the stripe, then slid out.
+    us = [math.nan] * 10 + dwell(0.0, 0.1) + path(0.0, (OUTSIDE, 0.3))
+    feed(model, us, in_slot=[not math.isnan(u) for u in us])
+    attempt = only_attempt(model)
+    assert attempt.reason == INCOMPLETE and attempt.partial and not model.read
+
+
+def test_missed_slot_when_the_card_never_enters_the_slot():
+    model = ReadModel(STRIPE, SPEC)
+    t = feed(model, full_pass(+1, 0.3), in_slot=False)
+    assert model.attempts == []
+    model.finish(t)
+    model.finish(t + DT)  # idempotent
+    assert only_attempt(model).reason == MISSED_SLOT and model.last_reason == MISSED_SLOT
+
+
+def test_finish_after_a_card_that_sat_in_the_slot_without_a_pass_is_incomplete():
+    model = ReadModel(STRIPE, SPEC)
+    t = feed(model, dwell(-OUTSIDE, 0.2))
+    model.finish(t)
+    assert only_attempt(model).reason == INCOMPLETE
+
+
+# ------------------------------------------------------------------------------------------- validation
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(head_wall=0), "reader.head_wall"),
+    (dict(speed_min=2.0), "reader.speed_min"),
+    (dict(stop_time=-0.01), "reader.stop_time"),
+    (dict(max_stripe_gap=float("nan")), "reader.max_stripe_gap"),
+    (dict(head_height=0.02), "reader.head_height"),
+    (dict(stop_speed=0.1), "reader.stop_speed"),
+    (dict(reverse_distance=2e-3), "reader.reverse_distance"),
+    (dict(speed_window=0.001), "reader.speed_window"),
+])
+def test_reader_spec_rejects_bad_fields_by_name(kwargs, field):
+    with pytest.raises(ReaderSpecError, match=field):
+        ReaderSpec(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(message=""), "stripe.message"),
+    (dict(region_start_x=0.04), "stripe.region_start_x"),
+    (dict(track_width=0.0), "stripe.track_width"),
+])
+def test_stripe_spec_rejects_bad_fields_by_name(kwargs, field):
+    with pytest.raises(ReaderSpecError, match=field):
+        StripeSpec(**kwargs)
+
+
+def test_oracle_rejects_segments_without_the_track():
+    upper_only = ReaderSegment(body_index=1, x_range=(-0.0428, 0.0428), z_range=(0.02, 0.054), p_CBo=(0, 0, 0.02))
+    with pytest.raises(ReaderSpecError, match="segments"):
+        CardReaderOracle(STRIPE, SPEC, RigidTransform(), [upper_only])
+
+
+# ------------------------------------------------------------------------------------------- the LeafSystem
+GAP = SPEC.slot_gap
+# The reader as the workcell mounts it: x_R up, z_R toward the robot (-x world), turned 20 degrees about z.
+X_WR = RigidTransform(RotationMatrix.MakeZRotation(np.radians(20.0))
+                      @ RotationMatrix(np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])),
+                      [0.7, 0.1, 0.4])
+# Head in the -y_R wall (y_H = +y_R). Stripe facing it: C turned by pi about z_R (x_C = -x_R, y_C = -y_R).
+R_RC_GOOD = RotationMatrix.MakeZRotation(np.pi)
+R_RC_FLIPPED = RotationMatrix()
+# Card centre across the gap: its head-side face 0.05 mm off the head wall.
+Y_CARD = -GAP / 2 + GOOD_GAP + 0.38e-3
+RIGID_CARD = [ReaderSegment(body_index=1, x_range=(-42.8e-3, 42.8e-3), z_range=(0.0, 53.98e-3), p_CBo=(0, 0, 0))]
+
+
+class ScriptedCardPoses(LeafSystem):
+    """Scripted stand-in for MultibodyPlant's body_poses output: body 0 is the world, bodies 1.. the card's
+    segments; the card frame C slides along x_R at `speed` (m/s, signed) from x_R = x0 with orientation R_RC."""
+
+    def __init__(self, R_RC, x0, speed, z_R=0.0, segments=RIGID_CARD):
+        super().__init__()
+        self._R_RC, self._x0, self._speed, self._z = R_RC, x0, speed, z_R
+        self._X_CB = [RigidTransform(np.asarray(s.p_CBo, dtype=float)) for s in segments]
+        self.DeclareAbstractOutputPort("body_poses", lambda: AbstractValue.Make([RigidTransform()]), self._Calc)
+
+    def X_WC(self, t):
+        return X_WR @ RigidTransform(self._R_RC, [self._x0 + self._speed * t, Y_CARD, self._z])
+
+    def _Calc(self, context, output):
+        X_WC = self.X_WC(context.get_time())
+        output.set_value([RigidTransform()] + [X_WC @ X_CB for X_CB in self._X_CB])
+
+
+def simulate(source, segments=RIGID_CARD, duration=0.5):
+    builder = DiagramBuilder()
+    builder.AddSystem(source)
+    oracle = builder.AddSystem(CardReaderOracle(STRIPE, SPEC, X_WR, segments))
+    builder.Connect(source.get_output_port(), oracle.GetInputPort("body_poses"))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(duration)
+    context = oracle.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    return oracle, context
+
+
+def test_oracle_reads_a_rigid_card_swiped_top_down_at_0_3_m_per_s():
+    oracle, context = simulate(ScriptedCardPoses(R_RC_GOOD, x0=0.075, speed=-0.3))
+    assert oracle.GetOutputPort("read").Eval(context)[0] == 1.0
+    assert oracle.GetOutputPort("message").Eval(context) == STRIPE.message
+    status = oracle.GetOutputPort("status").Eval(context)
+    assert len(status.attempts) == 1
+    attempt = status.attempts[0]
+    assert attempt.reason is None and attempt.slide == "top_down"
+    assert attempt.speed_mean == pytest.approx(0.3, rel=0.01)
+    oracle.Reset(context)
+    assert oracle.GetOutputPort("read").Eval(context)[0] == 0.0
+    assert oracle.GetStatus(context).attempts == ()
+
+
+def test_oracle_reads_bottom_up_on_a_two_segment_card():
+    # The card split at x_C = 0 into two bodies (origins at different points of C): u must stay continuous.
+    two = [ReaderSegment(1, (-42.8e-3, 0.0), (0.0, 53.98e-3), (-10e-3, 0.0, 0.0)),
+           ReaderSegment(2, (0.0, 42.8e-3), (0.0, 53.98e-3), (10e-3, 0.0, 2e-3))]
+    oracle, context = simulate(ScriptedCardPoses(R_RC_GOOD, x0=-0.075, speed=0.3, segments=two), segments=two)
+    status = oracle.GetStatus(context)
+    assert status.read, status.attempts
+    assert status.attempts[0].slide == "bottom_up"
+
+
+def test_oracle_flipped_card_does_not_read():
+    oracle, context = simulate(ScriptedCardPoses(R_RC_FLIPPED, x0=0.075, speed=-0.3))
+    assert oracle.GetOutputPort("read").Eval(context)[0] == 0.0
+    assert oracle.GetOutputPort("message").Eval(context) == ""
+    status = oracle.GetStatus(context)
+    assert [a.reason for a in status.attempts] == [WRONG_ORIENTATION]
+
+
+def test_oracle_card_above_the_slot_is_missed_slot():
+    # Swiped 2 mm above the reader's top face: never in the slot, the head never under the card.
+    oracle, context = simulate(ScriptedCardPoses(R_RC_GOOD, x0=0.075, speed=-0.3, z_R=SPEC.slot_depth + 2e-3))
+    oracle.Finish(context)
+    assert [a.reason for a in oracle.GetStatus(context).attempts] == [MISSED_SLOT]
+
+
+def test_oracle_observation_geometry():
+    oracle = CardReaderOracle(STRIPE, SPEC, X_WR, RIGID_CARD)
+    # Good orientation, card 10 mm along +x_R and lifted 1 mm: the head is at x_C = +10 mm (x_C = -x_R) and
+    # 1 mm below the track's centre line.
+    X_WC = X_WR @ RigidTransform(R_RC_GOOD, [10e-3, Y_CARD, 1e-3])
+    obs = oracle.Observe([RigidTransform(), X_WC])
+    assert obs.u == pytest.approx(10e-3, abs=1e-9)
+    assert obs.track_offset == pytest.approx(-1e-3, abs=1e-9)
+    assert obs.stripe_gap == pytest.approx(GOOD_GAP, abs=1e-9)
+    assert obs.facing and obs.in_slot and obs.x_up == pytest.approx(-1.0)
+    # Flipped: the stripe is on the far face, a card's thickness farther away.
+    X_WC = X_WR @ RigidTransform(R_RC_FLIPPED, [10e-3, Y_CARD, 0.0])
+    obs = oracle.Observe([RigidTransform(), X_WC])
+    assert obs.u == pytest.approx(-10e-3, abs=1e-9)
+    assert obs.stripe_gap == pytest.approx(GOOD_GAP + 0.76e-3, abs=1e-9)
+    assert not obs.facing
+    # The card held beside the reader (3 mm outside the -y_R wall's gap edge) is not in the slot.
+    X_WC = X_WR @ RigidTransform(R_RC_GOOD, [10e-3, -GAP / 2 - 3e-3, 0.0])
+    assert not oracle.Observe([RigidTransform(), X_WC]).in_slot
+
+
+def test_oracle_connects_to_a_multibody_plants_body_poses():
+    # A real plant: one card-sized body welded in the slot at the head; the oracle sees it under the head.
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.multibody.tree import SpatialInertia
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=DT)
+    body = plant.AddRigidBody("card_bottom", SpatialInertia.SolidBoxWithMass(1e-3, 0.0856, 0.00076, 0.054))
+    plant.WeldFrames(plant.world_frame(), body.body_frame(), X_WR @ RigidTransform(R_RC_GOOD, [5e-3, Y_CARD, 0.0]))
+    plant.Finalize()
+    segments = [ReaderSegment(int(body.index()), (-42.8e-3, 42.8e-3), (0.0, 53.98e-3), (0.0, 0.0, 0.0))]
+    oracle = builder.AddSystem(CardReaderOracle(STRIPE, SPEC, X_WR, segments))
+    builder.Connect(plant.get_body_poses_output_port(), oracle.GetInputPort("body_poses"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    poses = plant.get_body_poses_output_port().Eval(plant.GetMyContextFromRoot(context))
+    obs = oracle.Observe(poses)
+    assert obs.u == pytest.approx(5e-3, abs=1e-9) and obs.in_slot and obs.facing
