@@ -50,7 +50,9 @@ class CardConfig:
     hydroelastic_modulus: float = 1.0e6
     hunt_crossley_dissipation: float = 5.0  # s/m
     relaxation_time: float = 0.01  # s (SAP)
-    friction: float = 0.35  # PVC on ABS
+    # PVC on a polished head and smooth slot. Measured: at 0.35 the light segments fall into a 6 ms stick-slip
+    # limit cycle against the wall that lifts the stripe 0.5 mm off the head; 0.2 rubs smoothly.
+    friction: float = 0.2
     held_flipped: bool = False  # True: the stripe faces away from the head (the wrong orientation)
     track_data: str = ";1234567890123456=30121010000000000000?"
 
@@ -75,7 +77,7 @@ class ReaderConfig:
     speed_min: float = 0.076  # m/s (3 in/s, ID TECH MiniMag)
     speed_max: float = 1.52  # m/s (60 in/s)
     stop_time: float = 0.02  # s without motion in mid-pass counts as stopped
-    friction: float = 0.35
+    friction: float = 0.2
     # Hydroelastic modulus of the reader's walls, base and the board (Pa); 0 makes them rigid hydroelastic.
     hydroelastic_modulus: float = 3.0e8
 

@@ -9,7 +9,7 @@ Motions are described by the card's bottom-edge midpoint in the reader frame R (
 
 import dataclasses as dc
 import time
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
@@ -24,9 +24,9 @@ MOTIONS = ("hold", "free-swipe", "slot-swipe", "press-wall")
 SETTLE_TIME = 0.2  # s before a motion starts, so every run begins at rest
 # A person swipes with the card's edge just above the slot floor ("flush with the bottom of the card reader",
 # paper §I) and its stripe rubbing the head, as a reader's spring-loaded head keeps it: the card's face is aimed
-# 0.08 mm into the head's wall (0.3 mm from the slot's centre line; the card's face is 0.38 mm from its own).
+# 0.03 mm into the head's wall (0.25 mm from the slot's centre line; the card's face is 0.38 mm from its own).
 SEATED_HEIGHT = 0.1e-3  # m
-HEAD_SIDE_AIM = 0.3e-3  # m toward the head wall
+HEAD_SIDE_AIM = 0.25e-3  # m toward the head wall
 HOVER_HEIGHT = 1.0e-3  # m: where a slide starts, clear of the floor
 PRESS_TIME = 0.1  # s to settle the edge onto the floor before sliding
 
@@ -48,15 +48,59 @@ def scenario_for_motion(scenario: Scenario, motion: str) -> Scenario:
     return apply_override(scenario, "reader.present=false") if motion == "free-swipe" else scenario
 
 
-def slot_path(scenario: Scenario, direction: str = "down", offset=(0.0, 0.0)):
-    """Start and end of a slide in R: the card's centre from one end of the reader to past the other, the
-    bottom edge just above the floor. `offset` (m): (across the gap y_R, height z_R) aim error."""
+@dc.dataclass(frozen=True)
+class SwipeRequest:
+    """One scripted slide (the `cardswipe swipe` options).
+
+    direction: "down" (top-down) or "up" (bottom-up) along the vertical slot.
+    speed: mean speed of the card along the slot, m/s (the timing is minimum-jerk: the peak is 1.875x).
+    offset_mm: aim error (across the gap y_R, height above the floor z_R), mm, added to the well-aimed path.
+    tilt_deg: roll of the card about the slot's direction (leaning toward a wall), degrees.
+    start: "in-gap" (inserted at the top of the slot, the paper's Exp. 1) or "outside" (beyond the entry end,
+      entering the slot end-on as a person swipes).
+    """
+
+    direction: str = "down"
+    speed: float = 0.3
+    offset_mm: Tuple[float, float] = (0.0, 0.0)
+    tilt_deg: float = 0.0
+    start: str = "in-gap"
+
+    def __post_init__(self):
+        if self.direction not in ("down", "up"):
+            raise ValueError(f"swipe direction {self.direction!r}: expected down or up")
+        if not (np.isfinite(self.speed) and 0.005 <= self.speed <= 5.0):
+            raise ValueError(f"swipe speed {self.speed!r}: expected 0.005..5 m/s")
+        if len(self.offset_mm) != 2 or not np.all(np.isfinite(self.offset_mm)):
+            raise ValueError(f"swipe offset_mm {self.offset_mm!r}: expected two finite numbers (across, up) in mm")
+        if not (np.isfinite(self.tilt_deg) and abs(self.tilt_deg) <= 45):
+            raise ValueError(f"swipe tilt_deg {self.tilt_deg!r}: expected -45..45 degrees")
+        if self.start not in ("in-gap", "outside"):
+            raise ValueError(f"swipe start {self.start!r}: expected in-gap or outside")
+
+
+def slot_path(scenario: Scenario, request: SwipeRequest = SwipeRequest()):
+    """Start and end of a slide in R (the card's bottom-edge midpoint): from the entry end to just past the
+    exit end, the edge just above the floor and the stripe on the head, plus the request's aim error."""
     half = scenario.reader.body_length / 2
-    sign = 1.0 if direction == "down" else -1.0
-    y = scenario.reader.head_wall * HEAD_SIDE_AIM + offset[0]
-    start = np.array([sign * half, y, SEATED_HEIGHT + offset[1]])
-    end = np.array([-sign * (half + 2e-3), y, SEATED_HEIGHT + offset[1]])
-    return start, end
+    sign = 1.0 if request.direction == "down" else -1.0
+    y = scenario.reader.head_wall * HEAD_SIDE_AIM + request.offset_mm[0] * 1e-3
+    z = SEATED_HEIGHT + request.offset_mm[1] * 1e-3
+    x_start = sign * half if request.start == "in-gap" else sign * (half + scenario.card.length / 2 + 5e-3)
+    return np.array([x_start, y, z]), np.array([-sign * (half + 2e-3), y, z])
+
+
+def plan_swipe(station, request: SwipeRequest = SwipeRequest(), settle: float = SETTLE_TIME) -> MotionPlan:
+    """A slide in joint space: settle, lower the edge onto its aimed height (in-gap start), slide, hold."""
+    start, end = slot_path(station.scenario, request)
+    points = [start, end]
+    durations = [float(np.linalg.norm(end - start) / request.speed)]
+    if request.start == "in-gap":
+        points.insert(0, start + [0.0, 0.0, max(0.0, HOVER_HEIGHT - start[2])])
+        durations.insert(0, PRESS_TIME)
+    q0 = solve_card_pose(station, card_pose_in_world(station, points[0], request.tilt_deg), WAM_HOME)
+    trajectory = polyline_trajectory(station, points, durations, settle, q0, tilt_deg=request.tilt_deg)
+    return MotionPlan(f"swipe-{request.direction}", q0, trajectory, settle + sum(durations) + 0.3)
 
 
 def plan_motion(station, motion: str, duration: Optional[float] = None, speed: float = 0.3) -> MotionPlan:
@@ -66,12 +110,8 @@ def plan_motion(station, motion: str, duration: Optional[float] = None, speed: f
         q0 = solve_card_pose(station, card_pose_in_world(station, [0.0, 0.0, 0.06]), WAM_HOME)
         return MotionPlan(motion, q0, None, duration or 2.0)
     if motion in ("slot-swipe", "free-swipe"):
-        start, end = slot_path(s)
-        hover = start + [0.0, 0.0, HOVER_HEIGHT - start[2]]
-        q0 = solve_card_pose(station, card_pose_in_world(station, hover), WAM_HOME)
-        travel_time = float(np.linalg.norm(end - start) / speed)
-        trajectory = polyline_trajectory(station, [hover, start, end], [PRESS_TIME, travel_time], SETTLE_TIME, q0)
-        return MotionPlan(motion, q0, trajectory, duration or SETTLE_TIME + PRESS_TIME + travel_time + 0.3)
+        plan = plan_swipe(station, SwipeRequest(speed=speed))
+        return dc.replace(plan, name=motion, duration=duration or plan.duration)
     if motion == "press-wall":
         start = np.array([0.0, 0.0, SEATED_HEIGHT])
         # Toward the head's wall by 8 mm at the bottom edge: the slot holds the edge, so the card must bend.

@@ -9,7 +9,9 @@ Exported ports of the diagram:
            expected_torque (7, N m)        -- InverseDynamics(measured state, planned acceleration)
            external_torque_estimate (7)    -- measured - expected
            wam_state (14: q rad, v rad/s), desired_state (14), move_status (4),
-           contact_stats (5), damage (5), body_poses (abstract), contact_results (abstract)
+           contact_stats (5), damage (7), body_poses (abstract), contact_results (abstract),
+           read (1), message (abstract str), reader_status (abstract)   -- with the reader oracle
+           constrained (1)                                               -- with a detector
 """
 
 import dataclasses as dc
@@ -126,6 +128,13 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         builder.Connect(det.GetOutputPort("constrained"), moves.GetInputPort("stop"))
         builder.Connect(moves.GetOutputPort("move_status"), _move_index(builder))
         systems["detector"] = det
+    if with_reader_oracle:
+        from .reader import CardReaderOracle, ReaderSpec, StripeSpec
+        oracle = builder.AddNamedSystem("card_reader", CardReaderOracle(
+            StripeSpec(message=scenario.card.track_data), ReaderSpec.from_config(scenario.reader),
+            workcell.X_WR, card.segments))
+        builder.Connect(plant.get_body_poses_output_port(), oracle.GetInputPort("body_poses"))
+        systems["reader"] = oracle
     contacts = builder.AddNamedSystem("contact_monitor", ContactMonitor(scenario.time_step))
     builder.Connect(plant.get_contact_results_output_port(), contacts.GetInputPort("contact_results"))
     damage = builder.AddNamedSystem("damage_monitor", DamageMonitor(card, scenario, workcell.X_WR, plant,
@@ -160,6 +169,12 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     builder.ExportOutput(damage.GetOutputPort("damage"), "damage")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    if with_reader_oracle:
+        builder.ExportOutput(oracle.GetOutputPort("read"), "read")
+        builder.ExportOutput(oracle.GetOutputPort("message"), "message")
+        builder.ExportOutput(oracle.GetOutputPort("status"), "reader_status")
+    if detector is not None:
+        builder.ExportOutput(det.GetOutputPort("constrained"), "constrained")
     diagram = builder.Build()
     diagram.set_name("cardswipe_station")
     return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, control_plant=control_plant,
