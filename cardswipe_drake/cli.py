@@ -50,11 +50,7 @@ def cmd_simulate(args) -> int:
     from .simulation import plan_motion, run_plan, scenario_for_motion
     from .station import build_station
     scenario = scenario_for_motion(_load(args), args.motion)
-    detector = None
-    if args.detector:
-        from .detector import BackgroundModel
-        detector = BackgroundModel.load(args.detector)
-    station = build_station(scenario, meshcat=_meshcat(args), detector=detector)
+    station = build_station(scenario, meshcat=_meshcat(args), detector=_load_detector(args.detector))
     plan = plan_motion(station, args.motion, duration=args.duration)
     summary = run_plan(station, plan, progress=not args.json, record_html=args.record)
     summary["motion"] = args.motion
@@ -62,6 +58,38 @@ def cmd_simulate(args) -> int:
         summary["record"] = str(Path(args.record).resolve())
     _print(summary, args.json)
     return 0
+
+
+def cmd_swipe(args) -> int:
+    from .simulation import SwipeRequest
+    from .station import build_station
+    from .swipe import swipe
+    detector = _load_detector(args.detector)
+    try:
+        offset = tuple(float(v) for v in args.offset_mm.split(","))
+        request = SwipeRequest(direction=args.direction, speed=args.speed, offset_mm=offset, tilt_deg=args.tilt_deg,
+                               start=args.start)
+    except ValueError as e:
+        print(f"cardswipe swipe: {e}", file=sys.stderr)
+        return 2
+    station = build_station(_load(args), meshcat=_meshcat(args), detector=detector)
+    summary = swipe(station, request, progress=not args.json, record_html=args.record)
+    if args.record:
+        summary["record"] = str(Path(args.record).resolve())
+    if args.json:
+        _print(summary, True)
+    else:
+        _print({k: summary[k] for k in ("read", "message", "reason", "pass_speed_m_s", "constrained", "damaged",
+                                        "max_bend_deg", "peak_contact_force_n", "sim_time_s", "realtime_factor")},
+               False)
+    return 0
+
+
+def _load_detector(path):
+    if not path:
+        return None
+    from .detector import BackgroundModel
+    return BackgroundModel.load(path)
 
 
 def cmd_diagram(args) -> int:
@@ -91,6 +119,19 @@ def build_parser() -> argparse.ArgumentParser:
     _visual_args(p)
     p.set_defaults(run=cmd_simulate)
 
+    p = verbs.add_parser("swipe", help="one scripted slide through the reader: read or not, and why")
+    _scenario_args(p)
+    p.add_argument("--direction", default="down", choices=["down", "up"], help="top-down or bottom-up")
+    p.add_argument("--speed", type=float, default=0.3, metavar="M_PER_S", help="mean slide speed (default 0.3)")
+    p.add_argument("--offset-mm", default="0,0", metavar="DX,DY",
+                   help="aim error in mm: across the gap (toward the head +), above the floor (default 0,0)")
+    p.add_argument("--tilt-deg", type=float, default=0.0, help="card leaning toward a wall (degrees)")
+    p.add_argument("--start", default="in-gap", choices=["in-gap", "outside"],
+                   help="in the top of the gap (Exp. 1) or beyond the entry end (enter end-on)")
+    p.add_argument("--detector", metavar="model.npz", help="stop the slide when this background model fires")
+    _visual_args(p)
+    p.set_defaults(run=cmd_swipe)
+
     p = verbs.add_parser("diagram", help="draw the wired Diagram (GetGraphvizString)")
     _scenario_args(p)
     p.add_argument("--out", default="diagram.svg", metavar="F.svg|F.png")
@@ -104,10 +145,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from .detector import BackgroundModelFileError
     from .scenario import ScenarioError
     try:
         return args.run(args)
-    except ScenarioError as e:
+    except (ScenarioError, BackgroundModelFileError) as e:
         print(f"cardswipe: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

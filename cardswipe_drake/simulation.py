@@ -167,13 +167,13 @@ def advance(simulator: Simulator, t_final: float, station=None, progress: bool =
     is no longer finite (checked every chunk when `station` is given)."""
     context = simulator.get_context()
     plant_context = station.plant.GetMyContextFromRoot(context) if station is not None else None
-    bar = tqdm(total=round(t_final - context.get_time(), 3), unit="sim s", desc=label, disable=not progress,
-               leave=False)
+    steps = int(round((t_final - context.get_time()) * 1000))
+    bar = tqdm(total=steps, unit="sim ms", desc=label, disable=not progress, leave=False)
     while context.get_time() < t_final - 1e-9:
         t_next = min(t_final, context.get_time() + chunk)
-        before = context.get_time()
         simulator.AdvanceTo(t_next)
-        bar.update(round(t_next - before, 3))
+        bar.n = steps - int(round((t_final - context.get_time()) * 1000))
+        bar.refresh()
         if plant_context is not None and not np.all(np.isfinite(
                 station.plant.GetPositionsAndVelocities(plant_context))):
             raise SimulationDiverged(f"the state became non-finite by t = {context.get_time():.3f} s")

@@ -1,0 +1,261 @@
+"""The twelve anchor points of the paper's Fig. 5, by Drake's InverseKinematics (paper §V).
+
+In the paper a person backdrove the WAM until "the middle of the bottom part of the card" sat at each of twelve
+points and recorded the joint angles: four for the start ("about 10-15 cm away from the board", "a rectangle of
+roughly the same size as the card reader"), four for the insert and four for the slide ("about 1 cm away from
+the four corners of the two opposite sides of the card reader"). Here the points are placed in the reader frame
+R from the scenario's reader and solved for with `poses.solve_card_pose`, so they follow the reader wherever the
+scenario puts it. Each phase's four joint vectors are the corners, in cyclic order, of the joint-space region
+that `learner.sample_candidates` samples destinations from.
+
+The point placed is the card frame C's origin (the middle of the card's bottom edge), its orientation the
+seated one of `poses.card_pose_in_world`: length along the slot, height out of the slot, stripe facing the
+head. Since the card's edge midpoint is also the card's centre along the slot, x_R below is where the card's
+centre is. Offsets are those of `AnchorGeometry` (defaults in brackets); L = reader.body_length (90 mm).
+
+Top-down slide (``direction="down"``): entry end = the top end (x_R = +L/2), exit end = the bottom end.
+Bottom-up (``"up"``): the mirror image in x_R, the card in the same orientation.
+
+  Side view (y_R into the page), top-down:
+
+     z_R
+      ^     S0 - - - - - - - - - S1        start: z_R = board + start_distance [125 mm],
+      |                                      x_R = x_insert +- start_length/2 [45 mm]
+      |                                      (and y_R +- start_width/2 [13 mm], out of the page)
+      |  slide Z                 insert I
+      |                              I     z_R = depth + insert_above_top [+3 mm]: still out of the slot
+   18 +  - - +===================+ - - -   top face, z_R = depth
+      |      |  slot   head (x=0)|   I     z_R = insert_floor_clearance [1 mm]: deep in the gap
+    0 +--Z---+-------------------+-------  slot floor (the card's edge seated at z_R = 0)
+      |  Z                                 slide z_R in [slide_z_low, slide_z_high] [-1, +5 mm]
+   -9 +=================================== board, z_R = depth - body_height
+        -55 -45        0        +45  +55   -> x_R [mm]: the card's centre end_offset [10 mm] beyond each end
+
+  End view of the insert rectangle (x_R out of the page):
+
+     z_R
+      ^    I3 o--------------o I2     above the top face: the card stays out of the slot
+   18 + ######|#####|  |#####|######  wall tops at |y_R| >= gap/2 [0.6 mm]
+      | ######|#####|  |#####|######
+      | ######|#####|  |#####|######
+    1 + ###I0 o-----|--|-----o I1###  y_R = -+insert_half_width [1.5 mm]
+      +-------------+--+-------------> y_R
+                  -0.6 +0.6 mm
+
+Why these numbers:
+  * x: the card's centre 1 cm OUTSIDE each end. At the insert the card's bottom edge is then in the slot over
+    the 33 mm from x_R = 12 mm to the end, and the head (x_R = 0) is 12 mm short of the card's leading corner,
+    so the swipe starts before the encoded region (a pass that begins inside it can never read, reader.py).
+    At the slide's end the whole card has passed the head (its trailing corner 12 mm past it) while 33 mm of
+    its edge is still in the gap. One centimetre inside the ends instead would put the head 0.4 mm inside the
+    encoded region at the insert: no read, ever.
+  * insert, across the gap: a 0.76 mm card fits a 1.2 mm gap with +-0.22 mm to spare; its edge lands fully on a
+    wall top beyond |y_R| = gap/2 + thickness/2 = 0.98 mm. +-1.5 mm puts about 15% of the region cleanly in the
+    gap, 50% straddling a wall's edge and 35% on a wall top. In depth, from 1 mm above the floor (where a slide
+    should start) to 3 mm above the top face, so about 15% of the region leaves the card above the slot.
+  * slide: the card's edge is held by the gap, so a hand off the centre line by a millimetre or two bends the
+    card against a wall (the paper's Fig. 7 failure) and the stripe must still touch the head; below the floor
+    (-1 mm) the card is driven into it, above ~1.4 mm the track rides out of the head's window. +-2 mm and
+    -1..+5 mm hold successes and all three kinds of failure.
+  * start: the reader's face (90 x 26 mm) 12.5 cm out from the board, centred straight out from the insert
+    region, so the insert move comes mostly along -z_R.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+from typing import Dict, Optional
+
+import numpy as np
+from pydrake.geometry import Rgba, Sphere
+from pydrake.math import RigidTransform
+
+from .poses import IkError, card_pose_in_world, solve_card_pose
+from .robot import WAM_HOME
+
+DIRECTIONS = ("down", "up")
+PHASES = ("start", "insert", "slide")
+PHASE_COLOURS = {"start": Rgba(0.15, 0.45, 0.95, 1.0), "insert": Rgba(0.95, 0.55, 0.1, 1.0),
+                 "slide": Rgba(0.15, 0.75, 0.3, 1.0)}
+MARKER_RADIUS = 2.5e-3  # m: visible next to the 0.76 mm card, small beside the 26 mm reader
+MESHCAT_PREFIX = "anchors"
+
+
+class AnchorError(ValueError):
+    """Bad anchor input (direction, geometry); the message names the field."""
+
+
+@dc.dataclass(frozen=True)
+class AnchorGeometry:
+    """Where the twelve anchors sit relative to the reader (all m; see the module docstring's sketch).
+
+    start_distance: the start rectangle's distance out from the board (along z_R). The paper: 10-15 cm.
+    start_length, start_width: its extent along the slot (x_R) and across it (y_R): the reader's face.
+    end_offset: the card's centre beyond the reader's entry (insert) and exit (slide) end, along x_R.
+    insert_half_width: the insert rectangle spans y_R in [-w, +w].
+    insert_floor_clearance: its lowest edge height above the slot floor.
+    insert_above_top: its highest edge height above the reader's top face (z_R = depth + this).
+    slide_half_width: the slide rectangle spans y_R in [-w, +w].
+    slide_z_low, slide_z_high: its edge heights relative to the slot floor (negative: into the floor).
+    """
+
+    start_distance: float = 0.125
+    start_length: float = 0.090
+    start_width: float = 0.026
+    end_offset: float = 0.010
+    insert_half_width: float = 1.5e-3
+    insert_floor_clearance: float = 1.0e-3
+    insert_above_top: float = 3.0e-3
+    slide_half_width: float = 2.0e-3
+    slide_z_low: float = -1.0e-3
+    slide_z_high: float = 5.0e-3
+
+    def __post_init__(self):
+        for field in dc.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise AnchorError(f"AnchorGeometry.{field.name} = {value!r}: expected a finite number (m)")
+        for name in ("start_distance", "start_length", "start_width", "insert_half_width", "slide_half_width"):
+            if getattr(self, name) <= 0:
+                raise AnchorError(f"AnchorGeometry.{name} = {getattr(self, name)!r}: expected > 0 m")
+        if self.end_offset < 0:
+            raise AnchorError(f"AnchorGeometry.end_offset = {self.end_offset!r}: expected >= 0 m (beyond the end)")
+        if self.slide_z_low >= self.slide_z_high:
+            raise AnchorError(f"AnchorGeometry.slide_z_low = {self.slide_z_low!r}: expected < slide_z_high "
+                              f"= {self.slide_z_high!r}")
+
+
+@dc.dataclass
+class Anchors:
+    """The anchors of one slide direction.
+
+    phases: phase -> (4, 7) WAM joint angles (rad), corners in cyclic order (what learner.sample_candidates and
+        planner.SequencePlanner take).
+    points_R: phase -> (4, 3) the card's bottom-edge midpoint at each corner, in the reader frame R (m).
+    """
+
+    direction: str
+    phases: Dict[str, np.ndarray]
+    points_R: Dict[str, np.ndarray]
+    geometry: AnchorGeometry = dc.field(default_factory=AnchorGeometry)
+
+    def to_dict(self) -> dict:
+        """JSON-ready: joint angles in rad, points in mm."""
+        return dict(direction=self.direction,
+                    phases={p: np.round(q, 6).tolist() for p, q in self.phases.items()},
+                    points_R_mm={p: np.round(1e3 * x, 3).tolist() for p, x in self.points_R.items()})
+
+
+def _check_direction(direction: str) -> float:
+    if direction not in DIRECTIONS:
+        raise AnchorError(f"direction = {direction!r}: expected one of {', '.join(DIRECTIONS)}")
+    return 1.0 if direction == "down" else -1.0
+
+
+def _rectangle(centre, axis_a, half_a, axis_b, b_low, b_high) -> np.ndarray:
+    """Four corners in cyclic order: (a-, b_low), (a+, b_low), (a+, b_high), (a-, b_high)."""
+    centre, axis_a, axis_b = (np.asarray(v, dtype=float) for v in (centre, axis_a, axis_b))
+    return np.array([centre + sa * half_a * axis_a + b * axis_b
+                     for sa, b in ((-1, b_low), (1, b_low), (1, b_high), (-1, b_high))])
+
+
+def anchor_targets_in_reader(reader, direction: str = "down",
+                             geometry: AnchorGeometry = AnchorGeometry()) -> Dict[str, np.ndarray]:
+    """phase -> (4, 3) card bottom-edge midpoints in R for `reader` (a scenario.ReaderConfig); no IK."""
+    sign = _check_direction(direction)
+    g = geometry
+    x, y, z = np.eye(3)
+    x_insert = sign * (reader.body_length / 2 + g.end_offset)
+    x_slide = -sign * (reader.body_length / 2 + g.end_offset)
+    z_board = reader.depth - reader.body_height
+    start = _rectangle([x_insert, 0.0, z_board + g.start_distance], x, g.start_length / 2,
+                       y, -g.start_width / 2, g.start_width / 2)
+    insert = _rectangle([x_insert, 0.0, 0.0], y, g.insert_half_width,
+                        z, g.insert_floor_clearance, reader.depth + g.insert_above_top)
+    slide = _rectangle([x_slide, 0.0, 0.0], y, g.slide_half_width, z, g.slide_z_low, g.slide_z_high)
+    return {"start": start, "insert": insert, "slide": slide}
+
+
+def compute_anchors(station, direction: str = "down", geometry: AnchorGeometry = AnchorGeometry(),
+                    q_seed=None) -> Anchors:
+    """The twelve anchors for `direction` ("down": top-down slides, "up": bottom-up) on station's reader.
+
+    Solved start -> insert -> slide, each corner seeded from the previous solution (the first from q_seed,
+    default robot.WAM_HOME), so all twelve lie on one IK branch and joint-space interpolation between them
+    moves the card smoothly. Raises poses.IkError naming the corner that cannot be reached."""
+    if not isinstance(geometry, AnchorGeometry):
+        raise AnchorError(f"geometry: expected an AnchorGeometry, got {type(geometry).__name__}")
+    targets = anchor_targets_in_reader(station.scenario.reader, direction, geometry)
+    q = np.array(WAM_HOME if q_seed is None else q_seed, dtype=float)
+    if q.shape != (7,) or not np.all(np.isfinite(q)):
+        raise AnchorError(f"q_seed: expected 7 finite joint angles (rad), got {q_seed!r}")
+    phases = {}
+    for phase in PHASES:
+        corners = []
+        for i, p_R in enumerate(targets[phase]):
+            try:
+                q = solve_card_pose(station, card_pose_in_world(station, p_R), q)
+            except IkError as e:
+                raise IkError(f"{direction} anchor {phase}[{i}] at p_R = {np.round(1e3 * p_R, 1)} mm: {e}") from None
+            corners.append(q)
+        phases[phase] = np.array(corners)
+    return Anchors(direction=direction, phases=phases, points_R=targets, geometry=geometry)
+
+
+def anchor_points_in_world(anchors: Anchors, station) -> Dict[str, np.ndarray]:
+    """phase -> (4, 3) the anchors' card bottom-edge midpoints in the world frame (m)."""
+    X_WR = station.workcell.X_WR
+    return {phase: (X_WR @ points.T).T for phase, points in anchors.points_R.items()}
+
+
+def card_edge_in_reader(station, q, plant_context=None) -> np.ndarray:
+    """Forward kinematics: the card's bottom-edge midpoint in R for WAM joint angles q (7,) (flat card)."""
+    plant = station.plant
+    context = plant_context or plant.CreateDefaultContext()
+    plant.SetPositions(context, station.wam, np.asarray(q, dtype=float))
+    edge = plant.GetBodyByName("card_top", station.card.instance).body_frame()
+    p_W = edge.CalcPoseInWorld(context).translation()
+    return station.workcell.X_WR.inverse() @ p_W
+
+
+def show_anchors(scenario, direction: str = "down", meshcat=None, record_html: Optional[str] = None,
+                 hold: float = 0.6, travel: float = 0.6, geometry: AnchorGeometry = AnchorGeometry()) -> Anchors:
+    """Shows the anchors in Meshcat: a sphere per anchor at its card-edge point (blue start, orange insert,
+    green slide) and a recording of the robot posed at each anchor in turn (start, insert, slide, each in
+    corner order; `hold` s at each, `travel` s between). `meshcat` defaults to
+    visualization.start_meshcat() (localhost); with `record_html` the replay is written there as one
+    self-contained HTML file. Returns the anchors."""
+    from .station import build_station
+    from .visualization import start_meshcat
+
+    if not (hold >= 0 and travel > 0):
+        raise AnchorError(f"hold = {hold!r}, travel = {travel!r}: expected hold >= 0 s and travel > 0 s")
+    meshcat = meshcat or start_meshcat()
+    station = build_station(scenario, meshcat=meshcat)
+    anchors = compute_anchors(station, direction, geometry)
+    for phase, points in anchor_points_in_world(anchors, station).items():
+        for i, p_W in enumerate(points):
+            path = f"{MESHCAT_PREFIX}/{direction}/{phase}/{i}"
+            meshcat.SetObject(path, Sphere(MARKER_RADIUS), PHASE_COLOURS[phase])
+            meshcat.SetTransform(path, RigidTransform(p_W))
+
+    diagram, plant = station.diagram, station.plant
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    meshcat.StartRecording(frames_per_second=30.0)
+    t = 0.0
+    for phase in PHASES:
+        for q in anchors.phases[phase]:
+            plant.SetPositions(plant_context, station.wam, q)
+            for t_frame in (t, t + hold):
+                context.SetTime(t_frame)
+                diagram.ForcedPublish(context)
+            t += hold + travel
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    if record_html:
+        with open(record_html, "w") as f:
+            f.write(meshcat.StaticHtml())
+    return anchors
+

@@ -1,0 +1,659 @@
+#!/usr/bin/env python3
+"""Real-time factor of the simulation (sim s / wall s), and what it costs where.
+
+Three cases, on one trajectory (the default slot-swipe, planned once with simulation.plan_motion):
+  free         plant + controller, the swipe in mid-air (reader.present=false); C++ systems only: a
+               TrajectorySource feeds the InverseDynamicsController, no monitors, no sensing.
+  slot         the same slide in the slot, hydroelastic contact (the default slot-swipe).
+  slot_python  `slot` plus what the station adds: torque sensing and 500 Hz loggers (C++), the JointMoveSource
+               instead of the TrajectorySource, the contact and damage monitors, the CardReaderOracle and the
+               ConstraintDetector with a BackgroundModel fitted on `free`'s torque (all Python).
+(`slot_cpp_extras` is `slot` with the sensing and the loggers only, to separate C++ from Python cost.)
+
+Each case runs --repeats times on a fresh Simulator (explicit Euler at the plant's step, as
+simulation.make_simulator); the table shows the best and the median RTF and the ratios of the medians measured
+in the same run. --variants also times `slot` (and `free` where it matters) with one change each (segment
+count, contact surface representation, moduli, SAP threshold, board collision, controller, ...) and checks the
+physics each keeps: the gentle slide's peak contact force and bends (from an untimed run with the monitors)
+and, for card-layout changes, the Euler-Bernoulli cantilever check of tests/test_card.py. --profile prints a
+cProfile of `slot_python` and the CardReaderOracle's microseconds per update.
+
+    python scripts/bench_sim.py                         # the three cases
+    python scripts/bench_sim.py --variants --profile    # everything in perf_report.md
+    python scripts/bench_sim.py --json --out bench.json # also write the results as JSON
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import cProfile
+import dataclasses as dc
+import importlib.util
+import io
+import json
+import math
+import os
+import platform
+import pstats
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.systems.controllers import InverseDynamics, InverseDynamicsController
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import (Adder, ConstantValueSource, Demultiplexer, LogVectorOutput, MatrixGain,
+                                        Multiplexer, Saturation, TrajectorySource)
+
+from cardswipe_drake import card as card_module
+from cardswipe_drake import workcell as workcell_module
+from cardswipe_drake import reader as reader_module
+from cardswipe_drake.card import add_card
+from cardswipe_drake.detector import BackgroundModel, ConstraintDetector
+from cardswipe_drake.monitors import ContactMonitor, DamageMonitor
+from cardswipe_drake.motion import JointMoveSource
+from cardswipe_drake.reader import CardReaderOracle, ReaderSpec, StripeSpec
+from cardswipe_drake.robot import add_wam_and_hand
+from cardswipe_drake.scenario import Scenario, apply_override, load_scenario
+from cardswipe_drake.sensing import add_torque_sensing
+from cardswipe_drake.station import (_exclude_robot_card_collisions, _set_card_desired_state, build_station,
+                                     make_control_plant)
+from cardswipe_drake.workcell import add_workcell
+import cardswipe_drake.simulation as simulation
+
+CASES = ("free", "slot", "slot_cpp_extras", "slot_python")
+# The issue's goals: slot >= 8x real time; the Python systems add at most 30%.
+GOAL_SLOT_RTF = 8.0
+GOAL_PYTHON_SLOWDOWN = 1.30
+# The gentle slide should press with a few newtons (scripts/contact_sweep.py); a variant whose peak differs from
+# the default's by more than this fraction, or whose bends differ by more than BEND_TOLERANCE_DEG, changed the
+# contact physics.
+PEAK_FORCE_TOLERANCE = 0.25
+BEND_TOLERANCE_DEG = 0.5
+EULER_BERNOULLI_TOLERANCE = 0.15
+CONTROLLERS = ("idc_euler", "idc_rk3", "discrete_pd")
+
+
+@dc.dataclass(frozen=True)
+class Variant:
+    """One change to the default slot diagram. `overrides`: scenario --set strings; the other fields change
+    what cannot be set from the scenario (geometry is patched at build time, no module is edited)."""
+
+    name: str
+    overrides: Tuple[str, ...] = ()
+    contact_surface_representation: Optional[str] = None  # "triangle" / "polygon" (Drake's default)
+    use_sampled_output_ports: Optional[bool] = None
+    board_collision: bool = True
+    card_resolution_hint: Optional[float] = None  # m; card.py uses 1.0
+    reader_resolution_hint: Optional[float] = None  # m; workcell.py uses 1.0
+    controller: str = "idc_euler"
+    changes_card_layout: bool = False  # run the Euler-Bernoulli check
+    note: str = ""
+
+
+DEFAULT = Variant("default")
+VARIANTS = (
+    DEFAULT,
+    Variant("length_elements_per_side=1", ("card.length_elements_per_side=1",), changes_card_layout=True,
+            note="5 card bodies instead of 7"),
+    Variant("length_elements_per_side=0", ("card.length_elements_per_side=0",), changes_card_layout=True,
+            note="3 card bodies: no length-wise bend at all"),
+    Variant("one height element", ("card.height_element_lengths=[0.03998]",), changes_card_layout=True,
+            note="6 card bodies (no strip1)"),
+    Variant("one height element + length 1/side",
+            ("card.height_element_lengths=[0.03998]", "card.length_elements_per_side=1"),
+            changes_card_layout=True, note="4 card bodies"),
+    Variant("surface=triangle", contact_surface_representation="triangle"),
+    Variant("use_sampled_output_ports=false", use_sampled_output_ports=False),
+    Variant("card modulus 5e5", ("card.hydroelastic_modulus=5e5",)),
+    Variant("card modulus 2e6", ("card.hydroelastic_modulus=2e6",)),
+    Variant("reader rigid (modulus 0)", ("reader.hydroelastic_modulus=0",),
+            note="the card (1e6 Pa) against rigid walls instead of 3e8 Pa ones"),
+    Variant("reader modulus 3e7", ("reader.hydroelastic_modulus=3e7",)),
+    Variant("card resolution_hint 0.5 mm", card_resolution_hint=0.5e-3),
+    Variant("reader resolution_hint 2 mm", reader_resolution_hint=2e-3),
+    Variant("sap_near_rigid_threshold=0", ("sap_near_rigid_threshold=0",)),
+    Variant("sap_near_rigid_threshold=0.1", ("sap_near_rigid_threshold=0.1",)),
+    Variant("no board collision", board_collision=False, note="the board is 9 mm behind the slot floor"),
+    Variant("controller RK3 (Simulator default)", controller="idc_rk3"),
+    Variant("controller discrete PD (no state)", controller="discrete_pd",
+            note="InverseDynamics + C++ gains: the diagram has no continuous state"),
+    Variant("point contact", ("contact_model=point",), note="not hydroelastic: for scale only"),
+    Variant("recommended: discrete PD + reader rigid",
+            ("reader.hydroelastic_modulus=0",), controller="discrete_pd"),
+    Variant("recommended + no board", ("reader.hydroelastic_modulus=0",), controller="discrete_pd",
+            board_collision=False),
+)
+FREE_VARIANTS = ("default", "length_elements_per_side=0", "controller discrete PD (no state)",
+                 "controller RK3 (Simulator default)", "use_sampled_output_ports=false")
+
+
+# --------------------------------------------------------------------------------------------- building
+@dc.dataclass
+class BenchDiagram:
+    diagram: object
+    plant: object
+    card: object
+    workcell: object
+    wam: object
+    scenario: Scenario
+    variant: Variant
+    control_plant: object  # InverseDynamics keeps only a C++ pointer to it: it must outlive the diagram
+    move_source: Optional[JointMoveSource] = None
+    loggers: Dict[str, object] = dc.field(default_factory=dict)
+    contact_monitor: Optional[ContactMonitor] = None
+    damage_monitor: Optional[DamageMonitor] = None
+    oracle: Optional[CardReaderOracle] = None
+    detector: Optional[ConstraintDetector] = None
+
+    @property
+    def has_continuous_state(self) -> bool:
+        return self.variant.controller != "discrete_pd"
+
+
+def variant_scenario(base: Scenario, variant: Variant, free: bool) -> Scenario:
+    scenario = base
+    for override in variant.overrides + (("reader.present=false",) if free else ()):
+        scenario = apply_override(scenario, override)
+    return scenario
+
+
+@contextlib.contextmanager
+def geometry_patches(variant: Variant):
+    """Builds the card and the workcell with the variant's resolution hints and board collision, by wrapping
+    Drake's AddCompliantHydroelasticProperties and the workcell's box helper for the duration of the build."""
+    saved = (card_module.AddCompliantHydroelasticProperties, workcell_module.AddCompliantHydroelasticProperties,
+             workcell_module._add_box)
+
+    def with_hint(hint):
+        original = saved[0]
+        if hint is None:
+            return original
+        return lambda resolution_hint, hydroelastic_modulus, properties: original(
+            resolution_hint=hint, hydroelastic_modulus=hydroelastic_modulus, properties=properties)
+
+    def add_box(plant, body, name, size, centre, colour, config):
+        if name == "board" and not variant.board_collision:
+            config = dc.replace(config, present=False)  # visual only
+        saved[2](plant, body, name, size, centre, colour, config)
+
+    card_module.AddCompliantHydroelasticProperties = with_hint(variant.card_resolution_hint)
+    workcell_module.AddCompliantHydroelasticProperties = with_hint(variant.reader_resolution_hint)
+    workcell_module._add_box = add_box
+    try:
+        yield
+    finally:
+        (card_module.AddCompliantHydroelasticProperties, workcell_module.AddCompliantHydroelasticProperties,
+         workcell_module._add_box) = saved
+
+
+def _plant_config(scenario: Scenario, variant: Variant) -> MultibodyPlantConfig:
+    config = MultibodyPlantConfig(time_step=scenario.time_step,
+                                  discrete_contact_approximation=scenario.discrete_contact_approximation,
+                                  contact_model=scenario.contact_model,
+                                  sap_near_rigid_threshold=scenario.sap_near_rigid_threshold)
+    if variant.contact_surface_representation is not None:
+        config.contact_surface_representation = variant.contact_surface_representation
+    if variant.use_sampled_output_ports is not None:
+        config.use_sampled_output_ports = variant.use_sampled_output_ports
+    return config
+
+
+def _add_controller(builder, scenario: Scenario, control_plant, variant: Variant):
+    """(estimated_state input, desired_state input, desired_acceleration input, torque output)."""
+    k = scenario.controller
+    if variant.controller in ("idc_euler", "idc_rk3"):
+        idc = builder.AddNamedSystem("wam_controller", InverseDynamicsController(
+            control_plant, kp=np.array(k.kp), ki=np.array(k.ki), kd=np.array(k.kd), has_reference_acceleration=True))
+        return (idc.get_input_port_estimated_state(), idc.get_input_port_desired_state(),
+                idc.get_input_port_desired_acceleration(), idc.get_output_port_control())
+    if any(k.ki):
+        raise ValueError("controller discrete_pd: expected controller.ki all zero (it has no integral state)")
+    # vd_cmd = vd_d + kp (q_d - q) + kd (v_d - v): what the InverseDynamicsController computes when ki = 0.
+    n = len(k.kp)
+    kp, kd = np.diag(k.kp), np.diag(k.kd)
+    states = builder.AddNamedSystem("pd_states", Multiplexer([2 * n, 2 * n]))
+    pd = builder.AddNamedSystem("pd_gains", MatrixGain(np.hstack([kp, kd, -kp, -kd])))
+    add = builder.AddNamedSystem("pd_plus_reference", Adder(2, n))
+    inverse = builder.AddNamedSystem("wam_controller", InverseDynamics(control_plant))
+    builder.Connect(states.get_output_port(), pd.get_input_port())
+    builder.Connect(pd.get_output_port(), add.get_input_port(0))
+    builder.Connect(add.get_output_port(), inverse.get_input_port_desired_acceleration())
+    estimated = _fan_out(builder, "estimated_state", 2 * n, [states.get_input_port(1),
+                                                              inverse.get_input_port_estimated_state()])
+    return estimated, states.get_input_port(0), add.get_input_port(1), inverse.get_output_port()
+
+
+def _fan_out(builder, name, size, inputs):
+    """One input port feeding several: a unit MatrixGain (C++, direct feedthrough)."""
+    gain = builder.AddNamedSystem(name, MatrixGain(np.eye(size)))
+    for port in inputs:
+        builder.Connect(gain.get_output_port(), port)
+    return gain.get_input_port()
+
+
+def build_bench_diagram(scenario: Scenario, plan, variant: Variant = DEFAULT, free: bool = False,
+                        cpp_extras: bool = False, python: bool = False, monitors: bool = False,
+                        background: Optional[BackgroundModel] = None, log_torque: bool = False) -> BenchDiagram:
+    """The station's physics with a chosen set of systems (see the module docstring)."""
+    scenario = variant_scenario(scenario, variant, free)
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(_plant_config(scenario, variant), builder)
+    with geometry_patches(variant):
+        robot = add_wam_and_hand(plant, Parser(plant))
+        card = add_card(plant, scenario.card, plant.GetFrameByName("card_grip", robot.hand))
+        workcell = add_workcell(plant, scenario.reader)
+    plant.Finalize()
+    _exclude_robot_card_collisions(plant, scene_graph, robot, card)
+    _set_card_desired_state(builder, plant, card)
+
+    control_plant = make_control_plant(scenario)
+    estimated_in, desired_in, accel_in, torque_out = _add_controller(builder, scenario, control_plant, variant)
+    limits = np.array([plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices(robot.wam)])
+    motors = builder.AddNamedSystem("wam_torque_limits", Saturation(-limits, limits))
+    builder.Connect(torque_out, motors.get_input_port())
+    commanded = motors.get_output_port()
+    builder.Connect(commanded, plant.get_actuation_input_port(robot.wam))
+    wam_state = plant.get_state_output_port(robot.wam)
+    builder.Connect(wam_state, estimated_in)
+
+    bench = BenchDiagram(None, plant, card, workcell, robot.wam, scenario, variant, control_plant)
+    if python:
+        moves = builder.AddNamedSystem("move_source", JointMoveSource(plan.q_initial, period=scenario.time_step))
+        builder.Connect(wam_state, moves.GetInputPort("measured_state"))
+        desired, accel = moves.GetOutputPort("desired_state"), moves.GetOutputPort("desired_acceleration")
+        bench.move_source = moves
+    else:
+        source = builder.AddNamedSystem("trajectory", TrajectorySource(plan.trajectory, output_derivative_order=2))
+        split = builder.AddNamedSystem("split_reference", Demultiplexer([14, 7]))
+        builder.Connect(source.get_output_port(), split.get_input_port())
+        desired, accel = split.get_output_port(0), split.get_output_port(1)
+    builder.Connect(desired, desired_in)
+    builder.Connect(accel, accel_in)
+    if log_torque:
+        bench.loggers["commanded_torque"] = LogVectorOutput(commanded, builder, scenario.time_step)
+
+    if cpp_extras or python:
+        torques = add_torque_sensing(builder, control_plant, commanded, wam_state, accel,
+                                     scenario.sensing.torque_noise_std, scenario.time_step)
+        bench.loggers.update({name: LogVectorOutput(port, builder, scenario.time_step) for name, port in (
+            ("measured_torque", torques.measured), ("expected_torque", torques.expected),
+            ("external_torque_estimate", torques.external), ("wam_state", wam_state), ("desired_state", desired))})
+    if python or monitors:
+        bench.contact_monitor = builder.AddNamedSystem("contact_monitor", ContactMonitor(scenario.time_step))
+        builder.Connect(plant.get_contact_results_output_port(), bench.contact_monitor.GetInputPort("contact_results"))
+        bench.damage_monitor = builder.AddNamedSystem("damage_monitor", DamageMonitor(
+            card, scenario, workcell.X_WR, plant, 0.01))
+        builder.Connect(plant.get_state_output_port(card.instance), bench.damage_monitor.GetInputPort("card_state"))
+        builder.Connect(plant.get_body_poses_output_port(), bench.damage_monitor.GetInputPort("body_poses"))
+    if python:
+        bench.oracle = builder.AddNamedSystem("card_reader", make_oracle(scenario, workcell, card))
+        builder.Connect(plant.get_body_poses_output_port(), bench.oracle.GetInputPort("body_poses"))
+        if background is not None:
+            bench.detector = builder.AddNamedSystem("constraint_detector",
+                                                    ConstraintDetector(background, period=scenario.time_step))
+            builder.Connect(torques.measured, bench.detector.GetInputPort("torque"))
+            builder.Connect(bench.detector.GetOutputPort("constrained"), bench.move_source.GetInputPort("stop"))
+            select = builder.AddNamedSystem("move_id", MatrixGain(np.array([[1.0, 0.0, 0.0, 0.0]])))
+            builder.Connect(bench.move_source.GetOutputPort("move_status"), select.get_input_port())
+            builder.Connect(select.get_output_port(), bench.detector.GetInputPort("move_index"))
+    bench.diagram = builder.Build()
+    return bench
+
+
+def make_oracle(scenario: Scenario, workcell, card, oracle_class=CardReaderOracle):
+    stripe = StripeSpec(message=scenario.card.track_data)
+    return oracle_class(stripe, ReaderSpec.from_config(scenario.reader), workcell.X_WR, card.segments)
+
+
+def new_simulator(bench: BenchDiagram, plan) -> Simulator:
+    """At rest at the plan's start, noise seeded, explicit Euler at the plant's step (simulation.make_simulator)
+    unless the variant asks for the Simulator's default error-controlled RK3."""
+    simulator = Simulator(bench.diagram)
+    context = simulator.get_mutable_context()
+    bench.diagram.SetRandomContext(context, RandomGenerator(bench.scenario.seed))
+    plant_context = bench.plant.GetMyMutableContextFromRoot(context)
+    bench.plant.SetPositions(plant_context, bench.wam, plan.q_initial)
+    bench.plant.SetVelocities(plant_context, bench.wam, np.zeros(7))
+    if bench.move_source is not None:
+        moves_context = bench.move_source.GetMyMutableContextFromRoot(context)
+        bench.move_source.ResetTo(moves_context, plan.q_initial)
+        bench.move_source.SetTrajectory(moves_context, plan.trajectory)
+    if bench.variant.controller == "idc_euler":
+        ResetIntegratorFromFlags(simulator, "explicit_euler", bench.scenario.time_step)
+    simulator.Initialize()
+    return simulator
+
+
+def timed_run(bench: BenchDiagram, plan, profile: Optional[cProfile.Profile] = None) -> Tuple[float, Simulator]:
+    """Wall seconds of one AdvanceTo(plan.duration) on a fresh simulator."""
+    simulator = new_simulator(bench, plan)
+    if profile is not None:
+        profile.enable()
+    start = time.perf_counter()
+    simulator.AdvanceTo(plan.duration)
+    wall = time.perf_counter() - start
+    if profile is not None:
+        profile.disable()
+    if not np.all(np.isfinite(bench.plant.GetPositionsAndVelocities(
+            bench.plant.GetMyContextFromRoot(simulator.get_context())))):
+        raise simulation.SimulationDiverged(f"{bench.variant.name}: the state became non-finite")
+    return wall, simulator
+
+
+def measure(bench: BenchDiagram, plan, repeats: int) -> Dict:
+    walls = [timed_run(bench, plan)[0] for _ in range(repeats)]
+    rtfs = [plan.duration / w for w in walls]
+    return dict(best_rtf=max(rtfs), median_rtf=statistics.median(rtfs), walls_s=walls, sim_time_s=plan.duration,
+                steps=int(round(plan.duration / bench.scenario.time_step)))
+
+
+# --------------------------------------------------------------------------------------------- physics checks
+def gentle_physics(scenario: Scenario, plan, variant: Variant) -> Dict:
+    """An untimed slot run of the variant with the monitors: peak contact force, bends, penetrations."""
+    bench = build_bench_diagram(scenario, plan, variant, monitors=True)
+    _, simulator = timed_run(bench, plan)
+    context = simulator.get_context()
+    contact = bench.contact_monitor.GetOutputPort("contact_stats").Eval(
+        bench.contact_monitor.GetMyContextFromRoot(context))
+    damage = bench.damage_monitor.GetOutputPort("damage").Eval(bench.damage_monitor.GetMyContextFromRoot(context))
+    return dict(peak_force_n=float(contact[1]), hydro_steps=int(contact[0]), point_steps=int(contact[4]),
+                bend_height_deg=float(damage[1]), bend_length_deg=float(damage[2]),
+                wall_penetration_mm=1e3 * float(damage[5]), floor_penetration_mm=1e3 * float(damage[6]),
+                damaged=bool(damage[0]))
+
+
+def euler_bernoulli(scenario: Scenario, variant: Variant) -> Dict:
+    """tests/test_card.py's cantilever check (the same code) on the variant's card: deflection / theory - 1."""
+    path = Path(__file__).resolve().parents[1] / "tests" / "test_card.py"
+    spec = importlib.util.spec_from_file_location("_bench_test_card", path)
+    test_card = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(test_card)
+    config = variant_scenario(scenario, variant, free=False).card
+    out = {}
+    for direction in ("height", "length"):
+        if direction == "length" and config.length_elements_per_side == 0:
+            out[direction] = None  # no length-wise hinge: the card cannot bend that way
+            continue
+        deflection, seg = test_card._cantilever_deflection(config, direction)
+        if direction == "height":
+            free_length, width = config.height - config.grip_band, config.length
+        else:
+            free_length, width = config.length / 2, seg.z_range[1]
+        expected = test_card.TIP_LOAD * free_length ** 3 / (
+            3 * config.youngs_modulus * width * config.thickness ** 3 / 12)
+        out[direction] = float(deflection[1] / expected - 1)
+    return out
+
+
+def physics_verdict(physics: Dict, reference: Dict, eb: Optional[Dict]) -> Tuple[bool, str]:
+    problems = []
+    force_ratio = physics["peak_force_n"] / reference["peak_force_n"] if reference["peak_force_n"] > 0 else math.nan
+    if not abs(force_ratio - 1) <= PEAK_FORCE_TOLERANCE:
+        problems.append(f"peak force x{force_ratio:.2f}")
+    for key in ("bend_height_deg", "bend_length_deg"):
+        if abs(physics[key] - reference[key]) > BEND_TOLERANCE_DEG:
+            problems.append(f"{key} {physics[key]:.2f} vs {reference[key]:.2f}")
+    if physics["damaged"]:
+        problems.append("damaged")
+    if eb is not None:
+        for direction, error in eb.items():
+            if error is None:
+                problems.append(f"no {direction}-wise bend")
+            elif abs(error) >= EULER_BERNOULLI_TOLERANCE:
+                problems.append(f"E-B {direction} {100 * error:+.0f}%")
+    return not problems, "; ".join(problems) or "ok"
+
+
+# --------------------------------------------------------------------------------------------- the oracle alone
+def oracle_update_us(scenario: Scenario, plan, repeats: int, steps: int = 2000) -> Dict:
+    """Microseconds per CardReaderOracle update, the card at the head (mid-swipe) and far from it (at home):
+    (1) the Python work of one update (Observe + ReadModel.step), (2) the whole 500 Hz update in a Simulator
+    minus the same Simulator with an empty 500 Hz Python update (Drake's dispatch). Both for this tree's
+    reader.py and, if /tmp/reader_orig.py exists, the version before this work."""
+    station = build_station(scenario)
+    q_mid = plan.trajectory.value(plan.trajectory.start_time() + 0.6 * (
+        plan.trajectory.end_time() - plan.trajectory.start_time())).ravel()
+    poses = {}
+    for where, q in (("at_head", q_mid), ("far", plan.q_initial + np.array([0.3, -0.3, 0, 0, 0, 0, 0]))):
+        context = station.plant.CreateDefaultContext()
+        station.plant.SetPositions(context, station.wam, q)
+        poses[where] = station.plant.get_body_poses_output_port().Eval(context)
+    classes = {"current": CardReaderOracle}
+    original = Path("/tmp/reader_orig.py")
+    if original.is_file():
+        spec = importlib.util.spec_from_file_location("_reader_before", original)
+        before = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = before
+        spec.loader.exec_module(before)
+        classes["before"] = before.CardReaderOracle
+    results = {}
+    for label, cls in classes.items():
+        oracle = make_oracle(station.scenario, station.workcell, station.card, cls)
+        for where, body_poses in poses.items():
+            obs = oracle.Observe(body_poses)
+            model = type(oracle._model_prototype)(oracle._stripe, oracle._reader)
+
+            def python_work(n=steps):
+                for i in range(n):
+                    o = oracle.Observe(body_poses)
+                    model.step(i * 0.002, o.u, o.stripe_gap, o.track_offset, o.facing, o.in_slot, o.x_up)
+
+            python_us = 1e6 * min(_wall(python_work) for _ in range(repeats)) / steps
+            in_sim_us = _in_simulator_us(oracle_factory=lambda: make_oracle(station.scenario, station.workcell,
+                                                                             station.card, cls),
+                                         body_poses=body_poses, repeats=repeats, steps=steps)
+            results[f"{label}/{where}"] = dict(python_us=python_us, in_simulator_us=in_sim_us,
+                                               observation=dc.asdict(obs))
+    return results
+
+
+class _EmptyPeriodic(LeafSystem):
+    """A 500 Hz Python update that does nothing (Drake's dispatch cost)."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(0.002, 0.0, lambda context, state: None)
+
+
+def _in_simulator_us(oracle_factory, body_poses, repeats, steps) -> float:
+    def per_step(system_factory):
+        best = math.inf
+        for _ in range(repeats):
+            builder = DiagramBuilder()
+            source = builder.AddSystem(ConstantValueSource(AbstractValue.Make(list(body_poses))))
+            system = builder.AddSystem(system_factory())
+            builder.Connect(source.get_output_port(), system.get_input_port(0))
+            simulator = Simulator(builder.Build())
+            simulator.Initialize()
+            start = time.perf_counter()
+            simulator.AdvanceTo(steps * 0.002)
+            best = min(best, time.perf_counter() - start)
+        return 1e6 * best / steps
+    return per_step(oracle_factory) - per_step(_EmptyPeriodic)
+
+
+def _wall(function) -> float:
+    start = time.perf_counter()
+    function()
+    return time.perf_counter() - start
+
+
+# --------------------------------------------------------------------------------------------- profile
+def profile_python(scenario: Scenario, plan, background: BackgroundModel, top: int = 25) -> Dict:
+    """cProfile of one slot_python run: the Python callbacks' total and per-call times."""
+    bench = build_bench_diagram(scenario, plan, python=True, background=background)
+    profile = cProfile.Profile()
+    wall, _ = timed_run(bench, plan, profile)
+    stats = pstats.Stats(profile)
+    steps = int(round(plan.duration / scenario.time_step))
+    callbacks = {}
+    for (filename, _, function), (calls, _, tottime, cumtime, _) in stats.stats.items():
+        if function.startswith(("_Update", "_Calc")) and "cardswipe_drake" in filename:
+            callbacks[f"{Path(filename).stem}.{function}"] = dict(
+                calls=calls, total_s=cumtime, us_per_call=1e6 * cumtime / max(calls, 1))
+    text = io.StringIO()
+    pstats.Stats(profile, stream=text).sort_stats("tottime").print_stats(top)
+    return dict(wall_s=wall, steps=steps, callbacks=callbacks, text=text.getvalue())
+
+
+# --------------------------------------------------------------------------------------------- main
+def machine() -> Dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
+    import pydrake
+    return dict(platform=platform.platform(), python=platform.python_version(), cpu=cpu, cores=os.cpu_count(),
+                load_average=list(load), drake=getattr(pydrake, "__version__", "unknown"))
+
+
+def fit_background(scenario: Scenario, plan) -> BackgroundModel:
+    """The detector's model from the free case's torque plus the scenario's sensor noise (seeded)."""
+    bench = build_bench_diagram(scenario, plan, free=True, log_torque=True)
+    _, simulator = timed_run(bench, plan)
+    log = bench.loggers["commanded_torque"].FindLog(simulator.get_context())
+    rng = np.random.default_rng(scenario.seed)
+    T = log.data().T
+    return BackgroundModel.fit(T + rng.normal(0.0, scenario.sensing.torque_noise_std, T.shape),
+                               scenario_name="bench_sim free", signal="measured")
+
+
+def run_cases(scenario, plan, background, repeats) -> Dict:
+    cases = {}
+    builds = {"free": dict(free=True), "slot": {}, "slot_cpp_extras": dict(cpp_extras=True),
+              "slot_python": dict(python=True, background=background)}
+    for name in CASES:
+        bench = build_bench_diagram(scenario, plan, **builds[name])
+        cases[name] = measure(bench, plan, repeats)
+        if name == "slot_python":
+            _, simulator = timed_run(bench, plan)
+            context = simulator.get_context()
+            cases[name]["reader_read"] = bool(bench.oracle.GetStatus(
+                bench.oracle.GetMyContextFromRoot(context)).read)
+            cases[name]["detector_fired"] = bool(bench.detector.GetOutputPort("constrained").Eval(
+                bench.detector.GetMyContextFromRoot(context))[0])
+        print(f"  {name:16s} best {cases[name]['best_rtf']:6.2f}x  median {cases[name]['median_rtf']:6.2f}x",
+              flush=True)
+    return cases
+
+
+def run_variants(scenario, plan, repeats, check_physics=True) -> List[Dict]:
+    rows = []
+    reference = None
+    for variant in VARIANTS:
+        row = dict(name=variant.name, note=variant.note)
+        for case, free in (("slot", False), ("free", True)):
+            if free and variant.name not in FREE_VARIANTS:
+                continue
+            try:
+                row[case] = measure(build_bench_diagram(scenario, plan, variant, free=free), plan, repeats)
+            except Exception as e:  # a variant that diverges or that Drake rejects is a finding, not a crash
+                row[case] = dict(error=f"{type(e).__name__}: {e}")
+        if check_physics:
+            try:
+                row["physics"] = gentle_physics(scenario, plan, variant)
+            except Exception as e:
+                row["physics"] = dict(error=f"{type(e).__name__}: {e}")
+            if variant is DEFAULT:
+                reference = row["physics"]
+            row["euler_bernoulli"] = euler_bernoulli(scenario, variant) if variant.changes_card_layout else None
+            if "error" not in row["physics"]:
+                row["physics_ok"], row["physics_verdict"] = physics_verdict(row["physics"], reference,
+                                                                            row["euler_bernoulli"])
+        for case in ("slot", "free"):
+            if case in row and "median_rtf" in row[case]:
+                ref = (rows[0] if rows else row)[case]["median_rtf"]
+                row[case]["ratio_vs_default"] = row[case]["median_rtf"] / ref
+        print(f"  {variant.name:42s} slot {row['slot'].get('median_rtf', math.nan):6.2f}x "
+              f"(x{row['slot'].get('ratio_vs_default', math.nan):.2f})"
+              + (f"  free {row['free'].get('median_rtf', math.nan):6.2f}x" if "free" in row else "")
+              + (f"  F {row['physics'].get('peak_force_n', math.nan):5.2f} N  {row.get('physics_verdict', '')}"
+                 if check_physics else ""), flush=True)
+        rows.append(row)
+    return rows
+
+
+def print_table(result: Dict) -> None:
+    m = result["machine"]
+    print(f"\nmachine: {m['cpu']}, {m['cores']} cores, {m['platform']}, load {m['load_average']}")
+    print(f"trajectory: slot-swipe, {result['sim_time_s']:.3f} s simulated, {result['repeats']} repeats\n")
+    print(f"| case | best RTF | median RTF | median vs slot |")
+    print(f"|---|---|---|---|")
+    slot = result["cases"]["slot"]["median_rtf"]
+    for name, case in result["cases"].items():
+        print(f"| {name} | {case['best_rtf']:.2f} | {case['median_rtf']:.2f} | {case['median_rtf'] / slot:.2f} |")
+    r = result["ratios"]
+    print(f"\nslot / free = {r['slot_over_free']:.2f};  slot_python is {r['python_slowdown']:.2f}x slower than slot "
+          f"(goal <= {GOAL_PYTHON_SLOWDOWN});  slot median {slot:.2f}x real time (goal >= {GOAL_SLOT_RTF})")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=3, help="runs per case (best and median)")
+    parser.add_argument("--variants", action="store_true", help="also time the variants and check their physics")
+    parser.add_argument("--no-physics", action="store_true", help="with --variants: skip the physics checks")
+    parser.add_argument("--profile", action="store_true", help="cProfile slot_python; oracle us per update")
+    parser.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
+    parser.add_argument("--out", type=Path, help="write the results as JSON to this file")
+    parser.add_argument("--set", action="append", default=[], help="scenario override (repeatable)")
+    args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error("--repeats: expected an integer >= 1")
+
+    scenario = load_scenario(overrides=args.set)
+    plan = simulation.plan_motion(build_station(scenario), "slot-swipe")
+    background = fit_background(scenario, plan)
+    result = dict(machine=machine(), sim_time_s=plan.duration, repeats=args.repeats, scenario_overrides=args.set)
+    print("cases:", flush=True)
+    result["cases"] = run_cases(scenario, plan, background, args.repeats)
+    c = result["cases"]
+    result["ratios"] = dict(slot_over_free=c["slot"]["median_rtf"] / c["free"]["median_rtf"],
+                            python_slowdown=c["slot"]["median_rtf"] / c["slot_python"]["median_rtf"],
+                            cpp_extras_slowdown=c["slot"]["median_rtf"] / c["slot_cpp_extras"]["median_rtf"],
+                            goal_slot_met=c["slot"]["median_rtf"] >= GOAL_SLOT_RTF,
+                            goal_python_met=c["slot"]["median_rtf"] / c["slot_python"]["median_rtf"]
+                            <= GOAL_PYTHON_SLOWDOWN)
+    if args.variants:
+        print("variants (median RTF, ratio vs default in this run):", flush=True)
+        result["variants"] = run_variants(scenario, plan, args.repeats, check_physics=not args.no_physics)
+    if args.profile:
+        result["profile"] = profile_python(scenario, plan, background)
+        result["oracle_us"] = oracle_update_us(scenario, plan, args.repeats)
+    if not args.json:
+        print_table(result)
+        if args.profile:
+            print("\nPython callbacks in slot_python (cProfile, us per call):")
+            for name, cb in sorted(result["profile"]["callbacks"].items(), key=lambda kv: -kv[1]["total_s"]):
+                print(f"  {name:45s} {cb['calls']:6d} calls  {cb['us_per_call']:7.1f} us")
+            print("\nCardReaderOracle per update (us):")
+            for key, v in result["oracle_us"].items():
+                print(f"  {key:18s} python {v['python_us']:6.1f}   in simulator (minus empty update) "
+                      f"{v['in_simulator_us']:6.1f}")
+    else:
+        json.dump({k: v for k, v in result.items() if k != "profile"} | (
+            {"profile": {k: v for k, v in result["profile"].items() if k != "text"}} if args.profile else {}),
+            sys.stdout, indent=1, default=str)
+        print()
+    if args.out:
+        args.out.write_text(json.dumps(result, indent=1, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
