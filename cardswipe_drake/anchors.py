@@ -16,20 +16,21 @@ centre is. Offsets are those of `AnchorGeometry` (defaults in brackets); L = rea
 Top-down slide (``direction="down"``): entry end = the top end (x_R = +L/2), exit end = the bottom end.
 Bottom-up (``"up"``): the mirror image in x_R, the card in the same orientation.
 
-  Side view (y_R into the page), top-down:
+  Side view (y_R into the page), top-down; o = the card's bottom-edge midpoint at an anchor:
 
-     z_R
-      ^     S0 - - - - - - - - - S1        start: z_R = board + start_distance [125 mm],
-      |                                      x_R = x_insert +- start_length/2 [45 mm]
-      |                                      (and y_R +- start_width/2 [13 mm], out of the page)
-      |  slide Z                 insert I
-      |                              I     z_R = depth + insert_above_top [+3 mm]: still out of the slot
-   18 +  - - +===================+ - - -   top face, z_R = depth
-      |      |  slot   head (x=0)|   I     z_R = insert_floor_clearance [1 mm]: deep in the gap
-    0 +--Z---+-------------------+-------  slot floor (the card's edge seated at z_R = 0)
-      |  Z                                 slide z_R in [slide_z_low, slide_z_high] [-1, +5 mm]
-   -9 +=================================== board, z_R = depth - body_height
-        -55 -45        0        +45  +55   -> x_R [mm]: the card's centre end_offset [10 mm] beyond each end
+     z_R [mm]
+      ^
+  116 +                o-------------------------o  start S: start_distance [125 mm] out from the board,
+      :                                               x_R = +55 +- start_length/2 [45], y_R +- 13 (not drawn)
+   21 +                                     o       insert I, upper corners: insert_above_top [3] over the top
+   18 +       +=====================+ - - - - - -  top face (z_R = depth)
+      |       |   slot, head at 0   |
+    5 +   o   |                     |               slide Z, upper corners: slide_z_high [5]
+    1 +   |   |                     |       o       insert I, lower corners: insert_floor_clearance [1]
+    0 +---|---+---------------------+-----------    slot floor (a seated card's edge)
+   -1 +   o                                         slide Z, lower corners: slide_z_low [-1]: into the floor
+   -9 +=========================================    board (z_R = depth - body_height)
+         -55 -45         0         +45     +55   -> x_R [mm]: card centre end_offset [10] beyond each end
 
   End view of the insert rectangle (x_R out of the page):
 
@@ -78,7 +79,7 @@ DIRECTIONS = ("down", "up")
 PHASES = ("start", "insert", "slide")
 PHASE_COLOURS = {"start": Rgba(0.15, 0.45, 0.95, 1.0), "insert": Rgba(0.95, 0.55, 0.1, 1.0),
                  "slide": Rgba(0.15, 0.75, 0.3, 1.0)}
-MARKER_RADIUS = 2.5e-3  # m: visible next to the 0.76 mm card, small beside the 26 mm reader
+MARKER_RADIUS = 1.8e-3  # m: the insert corners are 3 mm apart across the gap; keep their markers apart
 MESHCAT_PREFIX = "anchors"
 
 
@@ -240,6 +241,8 @@ def show_anchors(scenario, direction: str = "down", meshcat=None, record_html: O
             meshcat.SetObject(path, Sphere(MARKER_RADIUS), PHASE_COLOURS[phase])
             meshcat.SetTransform(path, RigidTransform(p_W))
 
+    _look_at_reader(meshcat, station)
+
     diagram, plant = station.diagram, station.plant
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
@@ -259,3 +262,11 @@ def show_anchors(scenario, direction: str = "down", meshcat=None, record_html: O
             f.write(meshcat.StaticHtml())
     return anchors
 
+
+
+def _look_at_reader(meshcat, station):
+    """The camera beside the reader and out in front of it, so the arm (coming along z_R) hides no marker."""
+    X_WR = station.workcell.X_WR
+    target = X_WR @ np.array([0.0, 0.0, 0.05])
+    camera = X_WR @ np.array([0.05, 0.30, 0.22])
+    meshcat.SetCameraPose(camera, target)

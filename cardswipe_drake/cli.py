@@ -5,6 +5,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", metavar="F.yaml", help="scenario file layered over the packaged default")
@@ -85,6 +87,64 @@ def cmd_swipe(args) -> int:
     return 0
 
 
+def cmd_calibrate(args) -> int:
+    from .calibration import calibrate, summary
+    scenario = _load(args)
+    model, run = calibrate(scenario, samples=args.samples, signal=args.signal, delta=args.delta,
+                           progress=not args.json)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    out = str(model.save(args.out))
+    np.savez_compressed(_torques_path(args.out), torques=run.torques, times=run.times)
+    result = summary(model, run, out)
+    if args.json:
+        _print(result, True)
+    else:
+        print(f"{result['samples']} samples of {args.signal} torque, |S| = {result['cells']} cells at delta = "
+              f"{result['delta']:g}; first two components explain {100 * result['first_two_components']:.1f}% "
+              f"of the variance (the paper: 88.6%)\nexplained variance ratio: "
+              + " ".join(f"{v:.4f}" for v in result["explained_variance_ratio"]) + f"\nwrote {out}")
+    return 0
+
+
+def _torques_path(model_path: str) -> Path:
+    """The calibration torques are kept beside the model (for Fig. 3b/c), in a plain-array npz."""
+    path = Path(model_path)
+    return path.with_name(path.stem + ".torques.npz")
+
+
+def cmd_plot(args) -> int:
+    from .detector import BackgroundModel
+    from .plots import plot_calibration
+    model = BackgroundModel.load(args.model)
+    torques_file = _torques_path(args.model)
+    if not torques_file.exists():
+        print(f"cardswipe plot: {torques_file} not found (written by `cardswipe calibrate`)", file=sys.stderr)
+        return 2
+    with np.load(torques_file, allow_pickle=False) as data:
+        T, times = data["torques"], data["times"]
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    # Fig. 4(b): the first torque of a press-wall run that the model finds constrained, if any.
+    event = _detection_event(model, args) if args.detection else None
+    for path in plot_calibration(model, T, times, args.out, detection=event):
+        print(path)
+    return 0
+
+
+def _detection_event(model, args):
+    from .simulation import plan_motion, run_plan
+    from .station import build_station
+    station = build_station(_load(args), detector=model, detector_signal=model.signal)
+    context = None
+    plan = plan_motion(station, "press-wall")
+    from .simulation import make_simulator
+    simulator = make_simulator(station, plan.q_initial)
+    run_plan(station, plan, simulator=simulator)
+    logs = station.logs(simulator.get_context())
+    signal = logs["measured_torque" if model.signal == "measured" else "external_torque_estimate"]
+    flags = model.classify(signal)
+    return signal[int(np.argmax(flags))] if flags.any() else None
+
+
 def _load_detector(path):
     if not path:
         return None
@@ -131,6 +191,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--detector", metavar="model.npz", help="stop the slide when this background model fires")
     _visual_args(p)
     p.set_defaults(run=cmd_swipe)
+
+    p = verbs.add_parser("calibrate", help="the background model: swipe in mid-air, fit the PCA grid (§IV-A)")
+    _scenario_args(p)
+    p.add_argument("--samples", type=int, default=37790, help="torque vectors at 500 Hz (the paper: 37790)")
+    p.add_argument("--signal", default="measured", choices=["measured", "residual"],
+                   help="raw measured torque (the paper) or measured - expected")
+    p.add_argument("--delta", type=float, help="discretisation sensitivity (default: the scenario's)")
+    p.add_argument("--out", default="background_model.npz", metavar="model.npz")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=cmd_calibrate)
+
+    p = verbs.add_parser("plot", help="figures: `plot calibration` reproduces the paper's Fig. 3 (and 4b)")
+    p.add_argument("what", choices=["calibration"])
+    _scenario_args(p)
+    p.add_argument("--model", required=True, metavar="model.npz")
+    p.add_argument("--out", default="figures", metavar="DIR")
+    p.add_argument("--detection", action="store_true", help="also run a press-wall and draw Fig. 4(b)")
+    p.set_defaults(run=cmd_plot)
 
     p = verbs.add_parser("diagram", help="draw the wired Diagram (GetGraphvizString)")
     _scenario_args(p)

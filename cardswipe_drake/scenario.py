@@ -107,6 +107,35 @@ class DamageConfig:
 
 
 @dc.dataclass
+class DetectorConfig:
+    """The background model (paper §IV): discretisation sensitivity and components."""
+
+    delta: float = 0.25  # 1/N m: cell size 1/delta in PCA coordinates (the paper: 1/4)
+    components: int = 2
+    signal: str = "measured"  # the paper's raw joint torque; "residual" = measured - expected
+
+
+@dc.dataclass
+class MoveDurations:
+    """Duration of each phase's one movement (s). The slide's ~0.1 m at a mean of 0.25 m/s is mid-range
+    for a swipe reader (7.6-152 cm/s)."""
+
+    start: float = 1.0
+    insert: float = 0.5
+    slide: float = 0.4
+    back: float = 0.5  # a return to where a failed phase started
+
+
+@dc.dataclass
+class SequencerConfig:
+    move_duration: MoveDurations = dc.field(default_factory=MoveDurations)
+    candidates: int = 1000  # destinations scored per decision (the paper: 1000)
+    neighbours: int = 3  # k of the k-NN (the paper: 3)
+    max_moves: int = 40  # bound on phase moves per sequence, so no condition can loop forever
+    consecutive_next_failures: int = 10  # rule (2): the next phase constrained this many times in a row
+
+
+@dc.dataclass
 class Scenario:
     time_step: float = 0.002  # s, the WAM's 500 Hz
     discrete_contact_approximation: str = "sap"
@@ -119,6 +148,8 @@ class Scenario:
     controller: ControllerConfig = dc.field(default_factory=ControllerConfig)
     sensing: SensingConfig = dc.field(default_factory=SensingConfig)
     damage: DamageConfig = dc.field(default_factory=DamageConfig)
+    detector: DetectorConfig = dc.field(default_factory=DetectorConfig)
+    sequencer: SequencerConfig = dc.field(default_factory=SequencerConfig)
 
 
 def default_scenario_path() -> Path:
@@ -240,4 +271,17 @@ def validate(s: Scenario) -> None:
                  "7 finite gains >= 0", gains)
     _require(math.isfinite(s.sensing.torque_noise_std) and s.sensing.torque_noise_std >= 0,
              "sensing.torque_noise_std", "a finite number >= 0 (N m)", s.sensing.torque_noise_std)
+    _require(math.isfinite(s.detector.delta) and s.detector.delta > 0, "detector.delta", "a number > 0 (1/N m)",
+             s.detector.delta)
+    _require(1 <= s.detector.components <= 7, "detector.components", "1..7", s.detector.components)
+    _require(s.detector.signal in ("measured", "residual"), "detector.signal", "measured or residual",
+             s.detector.signal)
+    q = s.sequencer
+    for name in ("start", "insert", "slide", "back"):
+        _finite_positive(f"sequencer.move_duration.{name}", getattr(q.move_duration, name))
+    _require(q.candidates >= 1, "sequencer.candidates", ">= 1", q.candidates)
+    _require(q.neighbours >= 1, "sequencer.neighbours", ">= 1", q.neighbours)
+    _require(q.max_moves >= 1, "sequencer.max_moves", ">= 1", q.max_moves)
+    _require(q.consecutive_next_failures >= 1, "sequencer.consecutive_next_failures", ">= 1",
+             q.consecutive_next_failures)
     _require(0 < s.damage.max_bend_deg < 180, "damage.max_bend_deg", "0..180 degrees", s.damage.max_bend_deg)

@@ -203,4 +203,15 @@ def summarize(station, context, sim_time: float, wall_time: float) -> Dict:
         card_left_gap=bool(damage[3]),
         damaged=bool(damage[0]),
     )
+    if "detector" in station.systems:
+        detector = station.systems["detector"]
+        det_context = detector.GetMyContextFromRoot(context)
+        fired = float(detector.GetOutputPort("first_detection_time").Eval(det_context)[0])
+        contact = summary["first_contact_time_s"]
+        summary.update(
+            constrained=bool(detector.GetOutputPort("constrained").Eval(det_context)[0]),
+            detection_time_s=None if np.isnan(fired) else fired,
+            # From the first contact force above 0.5 N to the detector's firing (negative: fired before).
+            detection_latency_ms=None if (np.isnan(fired) or contact is None) else 1e3 * (fired - contact),
+            move_stopped=bool(d.GetOutputPort("move_status").Eval(context)[3]))
     return summary

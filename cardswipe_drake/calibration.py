@@ -1,0 +1,105 @@
+"""Building the background model (paper §IV-A): swipe in mid-air, record the torques, fit the PCA grid.
+
+The reader is removed (its collision geometry is not registered, Fig. 3a) and the robot performs the
+sequencer's own kind of movements with the card in its hand: minimum-jerk joint-space moves through start,
+insert and slide destinations drawn from the same anchor regions, top-down and bottom-up, with the same
+durations. The torque signal is recorded at 500 Hz until n samples (the paper: 37790 = 75.58 s).
+"""
+
+import dataclasses as dc
+from typing import Dict, Optional
+
+import numpy as np
+from tqdm import tqdm
+
+from .detector import BackgroundModel
+from .scenario import Scenario, apply_override, scenario_to_yaml
+from .simulation import make_simulator
+
+PAPER_SAMPLES = 37790  # 75.58 s at 500 Hz
+SIGNAL_PORTS = {"measured": "measured_torque", "residual": "external_torque_estimate"}
+
+
+@dc.dataclass
+class CalibrationRun:
+    """What a calibration recorded: the torque matrix and its sample times (for Fig. 3b)."""
+
+    torques: np.ndarray  # (n, 7) N m
+    times: np.ndarray  # (n,) s
+    signal: str
+    scenario: Scenario
+
+
+def mid_air(scenario: Scenario) -> Scenario:
+    return apply_override(scenario, "reader.present=false")
+
+
+def calibration_moves(station, rng: np.random.Generator, count: int):
+    """`count` (destination, duration) moves like the sequencer's: a start, an insert and a slide
+    destination per sequence, alternating top-down and bottom-up, each drawn from its anchors' region."""
+    from .anchors import compute_anchors
+    from .learner import sample_candidates
+    durations = station.scenario.sequencer.move_duration
+    regions = [compute_anchors(station, direction) for direction in ("down", "up")]
+    moves = []
+    while len(moves) < count:
+        anchors = regions[len(moves) // 3 % 2]
+        for phase in ("start", "insert", "slide"):
+            q = sample_candidates(anchors.phases[phase], n=1, rng=rng)[0]
+            moves.append((q, getattr(durations, phase)))
+    return moves[:count]
+
+
+def record_free_space(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: str = "measured",
+                      progress: bool = True, seed: Optional[int] = None) -> CalibrationRun:
+    """Runs mid-air swipes until `samples` torque vectors of `signal` are logged."""
+    from .robot import WAM_HOME
+    from .station import build_station
+    if signal not in SIGNAL_PORTS:
+        raise ValueError(f"signal {signal!r}: expected one of {sorted(SIGNAL_PORTS)}")
+    if samples < 10:
+        raise ValueError(f"samples {samples}: expected at least 10 torque vectors")
+    scenario = mid_air(scenario)
+    station = build_station(scenario, with_reader_oracle=False)
+    rng = np.random.default_rng(scenario.seed if seed is None else seed)
+    step = scenario.time_step
+    needed_time = samples * step
+    moves = calibration_moves(station, rng, count=max(3, int(np.ceil(needed_time / 0.4)) + 3))
+    q0 = moves[0][0]
+    simulator = make_simulator(station, q0, seed=seed)
+    context = simulator.get_mutable_context()
+    source = station.systems["move_source"]
+    source_context = source.GetMyMutableContextFromRoot(context)
+    bar = tqdm(total=samples, unit="sample", desc=f"calibrate ({signal})", disable=not progress, leave=False)
+    for destination, duration in moves[1:]:
+        if context.get_time() >= needed_time:
+            break
+        source.SetMove(source_context, destination, duration)
+        simulator.AdvanceTo(context.get_time() + duration + PAUSE)
+        bar.n = min(samples, int(context.get_time() / step))
+        bar.refresh()
+    bar.close()
+    logs = station.logs(context)
+    torques = logs[SIGNAL_PORTS[signal]][:samples]
+    if len(torques) < samples:
+        raise RuntimeError(f"calibration logged {len(torques)} samples, fewer than the {samples} asked for")
+    return CalibrationRun(torques=torques, times=logs["time"][:samples], signal=signal, scenario=scenario)
+
+
+PAUSE = 0.05  # s at rest between moves, as the sequencer leaves between phases
+
+
+def calibrate(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: str = "measured",
+              delta: Optional[float] = None, components: int = 2, progress: bool = True):
+    """(BackgroundModel, CalibrationRun): the paper's background model fitted on mid-air swipes."""
+    run = record_free_space(scenario, samples, signal, progress)
+    model = BackgroundModel.fit(run.torques, delta=scenario.detector.delta if delta is None else delta,
+                                components=components, scenario_name=scenario_to_yaml(scenario), signal=signal)
+    return model, run
+
+
+def summary(model: BackgroundModel, run: CalibrationRun, out: Optional[str]) -> Dict:
+    return dict(samples=int(len(run.torques)), signal=run.signal,
+                explained_variance_ratio=[float(v) for v in model.explained_variance_ratio],
+                first_two_components=float(np.sum(model.explained_variance_ratio[:2])),
+                cells=len(model.cells), delta=float(model.delta), out=out)
