@@ -59,7 +59,10 @@ Why these numbers:
     (-1 mm) the card is driven into it, above ~1.4 mm the track rides out of the head's window. +-2 mm and
     -1..+5 mm hold successes and all three kinds of failure.
   * start: the reader's face (90 x 26 mm) 12.5 cm out from the board, centred straight out from the insert
-    region, so the insert move comes mostly along -z_R.
+    region, so the insert move comes mostly along -z_R. A start dy across the slot from the insert point
+    crosses the top face about dy (depth - z_insert) / (z_start - z_insert) ~ 0.15 dy off the gap's centre line
+    on a joint-space move (its path is nearly straight in R), so only starts within ~1.5 mm of the insert
+    point's y_R enter the gap cleanly: the start phase has something to learn too.
 """
 
 from __future__ import annotations
@@ -213,7 +216,7 @@ def anchor_points_in_world(anchors: Anchors, station) -> Dict[str, np.ndarray]:
 def card_edge_in_reader(station, q, plant_context=None) -> np.ndarray:
     """Forward kinematics: the card's bottom-edge midpoint in R for WAM joint angles q (7,) (flat card)."""
     plant = station.plant
-    context = plant_context or plant.CreateDefaultContext()
+    context = plant.CreateDefaultContext() if plant_context is None else plant_context
     plant.SetPositions(context, station.wam, np.asarray(q, dtype=float))
     edge = plant.GetBodyByName("card_top", station.card.instance).body_frame()
     p_W = edge.CalcPoseInWorld(context).translation()
@@ -224,15 +227,15 @@ def show_anchors(scenario, direction: str = "down", meshcat=None, record_html: O
                  hold: float = 0.6, travel: float = 0.6, geometry: AnchorGeometry = AnchorGeometry()) -> Anchors:
     """Shows the anchors in Meshcat: a sphere per anchor at its card-edge point (blue start, orange insert,
     green slide) and a recording of the robot posed at each anchor in turn (start, insert, slide, each in
-    corner order; `hold` s at each, `travel` s between). `meshcat` defaults to
-    visualization.start_meshcat() (localhost); with `record_html` the replay is written there as one
-    self-contained HTML file. Returns the anchors."""
+    corner order; `hold` s at each, `travel` s between). `meshcat` defaults to a new
+    visualization.start_meshcat() (localhost) that closes when this returns, so pass your own to watch live;
+    with `record_html` the replay is written there as one self-contained HTML file. Returns the anchors."""
     from .station import build_station
     from .visualization import start_meshcat
 
     if not (hold >= 0 and travel > 0):
         raise AnchorError(f"hold = {hold!r}, travel = {travel!r}: expected hold >= 0 s and travel > 0 s")
-    meshcat = meshcat or start_meshcat()
+    meshcat = start_meshcat() if meshcat is None else meshcat
     station = build_station(scenario, meshcat=meshcat)
     anchors = compute_anchors(station, direction, geometry)
     for phase, points in anchor_points_in_world(anchors, station).items():

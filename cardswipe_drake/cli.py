@@ -145,6 +145,19 @@ def _detection_event(model, args):
     return signal[int(np.argmax(flags))] if flags.any() else None
 
 
+def cmd_anchors(args) -> int:
+    from .anchors import show_anchors
+    from .visualization import start_meshcat
+    meshcat = _meshcat(args) or start_meshcat()
+    anchors = show_anchors(_load(args), args.direction, meshcat, record_html=args.record)
+    points = anchors.to_dict()["points_R_mm"]
+    _print({"direction": anchors.direction, **{f"{phase}_mm": points[phase] for phase in anchors.phases},
+            **({"record": str(Path(args.record).resolve())} if args.record else {})}, args.json)
+    if args.meshcat:
+        input("Meshcat is showing the anchors; press Enter to end\n")
+    return 0
+
+
 def _load_detector(path):
     if not path:
         return None
@@ -209,6 +222,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="figures", metavar="DIR")
     p.add_argument("--detection", action="store_true", help="also run a press-wall and draw Fig. 4(b)")
     p.set_defaults(run=cmd_plot)
+
+    p = verbs.add_parser("anchors", help="the twelve anchor points of Fig. 5 (IK from the reader's pose)")
+    _scenario_args(p)
+    p.add_argument("--direction", default="down", choices=["down", "up"])
+    _visual_args(p)
+    p.set_defaults(run=cmd_anchors)
 
     p = verbs.add_parser("diagram", help="draw the wired Diagram (GetGraphvizString)")
     _scenario_args(p)

@@ -71,7 +71,7 @@ class Station:
 
 def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initial=None,
                   detector=None, detector_signal: str = "measured", with_reader_oracle: bool = True,
-                  contact_visualization: bool = False) -> Station:
+                  with_sequencer: bool = False, contact_visualization: bool = False) -> Station:
     """The paper's setup as a Diagram. `detector`: an optional detector.BackgroundModel; when given, a
     ConstraintDetector watches `detector_signal` ("measured" or "residual") and stops moves it finds
     constrained."""
@@ -142,6 +142,19 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     builder.Connect(plant.get_state_output_port(card.instance), damage.GetInputPort("card_state"))
     builder.Connect(plant.get_body_poses_output_port(), damage.GetInputPort("body_poses"))
     systems.update(contact_monitor=contacts, damage_monitor=damage)
+    if with_sequencer:
+        from .sequencer import KnnSequencer
+        if not with_reader_oracle:
+            raise ValueError("build_station: the sequencer needs the reader oracle (its only success signal)")
+        sequencer = builder.AddNamedSystem("knn_sequencer", KnnSequencer(scenario.sequencer.move_duration))
+        builder.Connect(moves.GetOutputPort("move_status"), sequencer.GetInputPort("move_status"))
+        builder.Connect(wam_state, sequencer.GetInputPort("wam_state"))
+        builder.Connect(oracle.GetOutputPort("status"), sequencer.GetInputPort("reader_status"))
+        builder.Connect(damage.GetOutputPort("damage"), sequencer.GetInputPort("damage"))
+        if detector is not None:
+            builder.Connect(det.GetOutputPort("constrained"), sequencer.GetInputPort("constrained"))
+        builder.Connect(sequencer.GetOutputPort("move_command"), moves.GetInputPort("move_command"))
+        systems["sequencer"] = sequencer
 
     # Logs at the WAM's 500 Hz (VectorLogSink is C++: almost free).
     systems["loggers"] = {name: LogVectorOutput(port, builder, scenario.time_step) for name, port in (
@@ -158,7 +171,8 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
                                            ContactVisualizerParams(newtons_per_meter=200.0, prefix="contact"))
 
     # Exported ports, then build.
-    builder.ExportInput(moves.GetInputPort("move_command"), "move_command")
+    if not with_sequencer:
+        builder.ExportInput(moves.GetInputPort("move_command"), "move_command")
     builder.ExportOutput(torques.measured, "measured_torque")
     builder.ExportOutput(torques.expected, "expected_torque")
     builder.ExportOutput(torques.external, "external_torque_estimate")

@@ -25,6 +25,12 @@ cProfile of `slot_python` and the CardReaderOracle's microseconds per update.
 
 from __future__ import annotations
 
+import os
+
+# One core: keep OpenBLAS (used by the IK solves of the planner) from starting spinning worker threads.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import argparse
 import contextlib
 import cProfile
@@ -33,7 +39,6 @@ import importlib.util
 import io
 import json
 import math
-import os
 import platform
 import pstats
 import statistics
@@ -334,34 +339,57 @@ def new_simulator(bench: BenchDiagram, plan) -> Simulator:
     return simulator
 
 
-def timed_run(bench: BenchDiagram, plan, profile: Optional[cProfile.Profile] = None) -> Tuple[float, Simulator]:
-    """Wall seconds of one AdvanceTo(plan.duration) on a fresh simulator."""
+def timed_run(bench: BenchDiagram, plan, profile: Optional[cProfile.Profile] = None
+              ) -> Tuple[float, float, Simulator]:
+    """(wall s, this thread's CPU s, simulator) of one AdvanceTo(plan.duration) on a fresh simulator. The CPU
+    time is what one core spends, whatever else runs on the machine."""
     simulator = new_simulator(bench, plan)
     if profile is not None:
         profile.enable()
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.thread_time()
     simulator.AdvanceTo(plan.duration)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.thread_time() - start_cpu
     if profile is not None:
         profile.disable()
     if not np.all(np.isfinite(bench.plant.GetPositionsAndVelocities(
             bench.plant.GetMyContextFromRoot(simulator.get_context())))):
         raise simulation.SimulationDiverged(f"{bench.variant.name}: the state became non-finite")
-    return wall, simulator
+    return wall, cpu, simulator
 
 
-def measure(bench: BenchDiagram, plan, repeats: int) -> Dict:
-    walls = [timed_run(bench, plan)[0] for _ in range(repeats)]
-    rtfs = [plan.duration / w for w in walls]
-    return dict(best_rtf=max(rtfs), median_rtf=statistics.median(rtfs), walls_s=walls, sim_time_s=plan.duration,
-                steps=int(round(plan.duration / bench.scenario.time_step)))
+def measure_interleaved(benches: Dict[str, BenchDiagram], plan, repeats: int) -> Dict[str, Dict]:
+    """Times every diagram `repeats` times, round-robin, so that a change of the machine's load during the run
+    touches all of them alike. RTF = simulated s / CPU s of this thread (`rtf`) and / wall s (`wall_rtf`)."""
+    runs = {name: [] for name in benches}
+    errors = {}
+    for _ in range(repeats):
+        for name, bench in benches.items():
+            if name in errors:
+                continue
+            try:
+                runs[name].append(timed_run(bench, plan)[:2])
+            except Exception as e:  # a variant that diverges is a finding, not a crash
+                errors[name] = f"{type(e).__name__}: {e}"
+    out = {}
+    for name, bench in benches.items():
+        if name in errors:
+            out[name] = dict(error=errors[name])
+            continue
+        walls, cpus = zip(*runs[name])
+        rtf = [plan.duration / c for c in cpus]
+        wall_rtf = [plan.duration / w for w in walls]
+        out[name] = dict(best_rtf=max(rtf), median_rtf=statistics.median(rtf), best_wall_rtf=max(wall_rtf),
+                         median_wall_rtf=statistics.median(wall_rtf), cpu_s=list(cpus), wall_s=list(walls),
+                         sim_time_s=plan.duration, steps=int(round(plan.duration / bench.scenario.time_step)),
+                         us_per_step=1e6 * statistics.median(cpus) / (plan.duration / bench.scenario.time_step))
+    return out
 
 
 # --------------------------------------------------------------------------------------------- physics checks
 def gentle_physics(scenario: Scenario, plan, variant: Variant) -> Dict:
     """An untimed slot run of the variant with the monitors: peak contact force, bends, penetrations."""
     bench = build_bench_diagram(scenario, plan, variant, monitors=True)
-    _, simulator = timed_run(bench, plan)
+    simulator = timed_run(bench, plan)[2]
     context = simulator.get_context()
     contact = bench.contact_monitor.GetOutputPort("contact_stats").Eval(
         bench.contact_monitor.GetMyContextFromRoot(context))
@@ -494,7 +522,7 @@ def profile_python(scenario: Scenario, plan, background: BackgroundModel, top: i
     """cProfile of one slot_python run: the Python callbacks' total and per-call times."""
     bench = build_bench_diagram(scenario, plan, python=True, background=background)
     profile = cProfile.Profile()
-    wall, _ = timed_run(bench, plan, profile)
+    wall = timed_run(bench, plan, profile)[0]
     stats = pstats.Stats(profile)
     steps = int(round(plan.duration / scenario.time_step))
     callbacks = {}
@@ -526,7 +554,7 @@ def machine() -> Dict:
 def fit_background(scenario: Scenario, plan) -> BackgroundModel:
     """The detector's model from the free case's torque plus the scenario's sensor noise (seeded)."""
     bench = build_bench_diagram(scenario, plan, free=True, log_torque=True)
-    _, simulator = timed_run(bench, plan)
+    simulator = timed_run(bench, plan)[2]
     log = bench.loggers["commanded_torque"].FindLog(simulator.get_context())
     rng = np.random.default_rng(scenario.seed)
     T = log.data().T
@@ -535,36 +563,43 @@ def fit_background(scenario: Scenario, plan) -> BackgroundModel:
 
 
 def run_cases(scenario, plan, background, repeats) -> Dict:
-    cases = {}
     builds = {"free": dict(free=True), "slot": {}, "slot_cpp_extras": dict(cpp_extras=True),
               "slot_python": dict(python=True, background=background)}
-    for name in CASES:
-        bench = build_bench_diagram(scenario, plan, **builds[name])
-        cases[name] = measure(bench, plan, repeats)
-        if name == "slot_python":
-            _, simulator = timed_run(bench, plan)
-            context = simulator.get_context()
-            cases[name]["reader_read"] = bool(bench.oracle.GetStatus(
-                bench.oracle.GetMyContextFromRoot(context)).read)
-            cases[name]["detector_fired"] = bool(bench.detector.GetOutputPort("constrained").Eval(
-                bench.detector.GetMyContextFromRoot(context))[0])
-        print(f"  {name:16s} best {cases[name]['best_rtf']:6.2f}x  median {cases[name]['median_rtf']:6.2f}x",
-              flush=True)
+    benches = {name: build_bench_diagram(scenario, plan, **builds[name]) for name in CASES}
+    cases = measure_interleaved(benches, plan, repeats)
+    bench = benches["slot_python"]
+    simulator = timed_run(bench, plan)[2]
+    context = simulator.get_context()
+    cases["slot_python"]["reader_read"] = bool(bench.oracle.GetStatus(bench.oracle.GetMyContextFromRoot(context)).read)
+    cases["slot_python"]["detector_fired"] = bool(bench.detector.GetOutputPort("constrained").Eval(
+        bench.detector.GetMyContextFromRoot(context))[0])
+    for name, case in cases.items():
+        print(f"  {name:16s} CPU RTF best {case['best_rtf']:6.2f}x median {case['median_rtf']:6.2f}x "
+              f"({case['us_per_step']:5.0f} us/step)   wall RTF median {case['median_wall_rtf']:6.2f}x", flush=True)
     return cases
 
 
 def run_variants(scenario, plan, repeats, check_physics=True) -> List[Dict]:
-    rows = []
-    reference = None
+    benches = {}
     for variant in VARIANTS:
-        row = dict(name=variant.name, note=variant.note)
         for case, free in (("slot", False), ("free", True)):
             if free and variant.name not in FREE_VARIANTS:
                 continue
             try:
-                row[case] = measure(build_bench_diagram(scenario, plan, variant, free=free), plan, repeats)
-            except Exception as e:  # a variant that diverges or that Drake rejects is a finding, not a crash
-                row[case] = dict(error=f"{type(e).__name__}: {e}")
+                benches[(variant.name, case)] = build_bench_diagram(scenario, plan, variant, free=free)
+            except Exception as e:
+                print(f"  {variant.name} {case}: cannot build: {e}")
+    timings = measure_interleaved(benches, plan, repeats)
+    rows = []
+    reference = None
+    for variant in VARIANTS:
+        row = dict(name=variant.name, note=variant.note)
+        for case in ("slot", "free"):
+            if (variant.name, case) in timings:
+                row[case] = timings[(variant.name, case)]
+                ref = timings.get((DEFAULT.name, case), {})
+                if "median_rtf" in row[case] and "median_rtf" in ref:
+                    row[case]["ratio_vs_default"] = row[case]["median_rtf"] / ref["median_rtf"]
         if check_physics:
             try:
                 row["physics"] = gentle_physics(scenario, plan, variant)
@@ -576,13 +611,13 @@ def run_variants(scenario, plan, repeats, check_physics=True) -> List[Dict]:
             if "error" not in row["physics"]:
                 row["physics_ok"], row["physics_verdict"] = physics_verdict(row["physics"], reference,
                                                                             row["euler_bernoulli"])
-        for case in ("slot", "free"):
-            if case in row and "median_rtf" in row[case]:
-                ref = (rows[0] if rows else row)[case]["median_rtf"]
-                row[case]["ratio_vs_default"] = row[case]["median_rtf"] / ref
-        print(f"  {variant.name:42s} slot {row['slot'].get('median_rtf', math.nan):6.2f}x "
-              f"(x{row['slot'].get('ratio_vs_default', math.nan):.2f})"
-              + (f"  free {row['free'].get('median_rtf', math.nan):6.2f}x" if "free" in row else "")
+            else:
+                row["physics_ok"], row["physics_verdict"] = False, row["physics"]["error"]
+        slot = row.get("slot", {})
+        free = row.get("free", {})
+        print(f"  {variant.name:42s} slot {slot.get('median_rtf', math.nan):6.2f}x (x{slot.get('ratio_vs_default', math.nan):.2f})"
+              + (f"  free {free.get('median_rtf', math.nan):6.2f}x (x{free.get('ratio_vs_default', math.nan):.2f})"
+                 if free else "")
               + (f"  F {row['physics'].get('peak_force_n', math.nan):5.2f} N  {row.get('physics_verdict', '')}"
                  if check_physics else ""), flush=True)
         rows.append(row)
@@ -592,15 +627,18 @@ def run_variants(scenario, plan, repeats, check_physics=True) -> List[Dict]:
 def print_table(result: Dict) -> None:
     m = result["machine"]
     print(f"\nmachine: {m['cpu']}, {m['cores']} cores, {m['platform']}, load {m['load_average']}")
-    print(f"trajectory: slot-swipe, {result['sim_time_s']:.3f} s simulated, {result['repeats']} repeats\n")
-    print(f"| case | best RTF | median RTF | median vs slot |")
-    print(f"|---|---|---|---|")
+    print(f"trajectory: slot-swipe, {result['sim_time_s']:.3f} s simulated, {result['repeats']} repeats, round-robin")
+    print("RTF = simulated s / CPU s of the simulating thread (one core); wall RTF = simulated s / wall s\n")
+    print("| case | best RTF | median RTF | us/step | median wall RTF | median RTF vs slot |")
+    print("|---|---|---|---|---|---|")
     slot = result["cases"]["slot"]["median_rtf"]
     for name, case in result["cases"].items():
-        print(f"| {name} | {case['best_rtf']:.2f} | {case['median_rtf']:.2f} | {case['median_rtf'] / slot:.2f} |")
+        print(f"| {name} | {case['best_rtf']:.2f} | {case['median_rtf']:.2f} | {case['us_per_step']:.0f} | "
+              f"{case['median_wall_rtf']:.2f} | {case['median_rtf'] / slot:.2f} |")
     r = result["ratios"]
     print(f"\nslot / free = {r['slot_over_free']:.2f};  slot_python is {r['python_slowdown']:.2f}x slower than slot "
-          f"(goal <= {GOAL_PYTHON_SLOWDOWN});  slot median {slot:.2f}x real time (goal >= {GOAL_SLOT_RTF})")
+          f"(goal <= {GOAL_PYTHON_SLOWDOWN}; C++ sensing + loggers alone: {r['cpp_extras_slowdown']:.2f}x);  "
+          f"slot {slot:.2f}x real time (goal >= {GOAL_SLOT_RTF})")
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,187 @@
+"""The k-NN behaviour sequencer (paper §V, Fig. 6) as a Drake LeafSystem, and one sequence run end to end.
+
+KnnSequencer executes a planner.SequencePlanner inside the diagram: it commands each move to the
+JointMoveSource, watches the move finish (or the detector stop it, or the damage monitor flag the card),
+reads the reader's verdict, and reports the outcome to the planner, which updates the phase's k-NN model
+and picks the next destination.
+"""
+
+import dataclasses as dc
+import time
+from typing import Dict, Optional
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from .motion import MOVE_COMMAND_SIZE
+from .planner import MoveOutcome, SequencePlanner
+
+SEQUENCER_PERIOD = 0.02  # s: decisions happen at move boundaries; the detector's stop is immediate anyway
+SETTLE = 0.05  # s at rest after each move before the next decision (as during calibration)
+
+
+class PlannerHandle:
+    """The abstract state of a KnnSequencer: a handle to the trial's SequencePlanner.
+
+    Drake copies abstract state when it updates it; a planner carries the robot's k-NN memory (thousands of
+    samples, ~2 ms to deep-copy), which is shared across trials by the experiment runner anyway, so copies
+    of the handle share the planner instead of duplicating it. Consequence: cloning a Context mid-sequence
+    does not fork the planner (we never do)."""
+
+    def __init__(self, planner: Optional[SequencePlanner] = None):
+        self.planner = planner
+
+    def __copy__(self):
+        return self
+
+    def __deepcopy__(self, memo):
+        return self
+
+
+class KnnSequencer(LeafSystem):
+    """Runs the paper's start -> insert -> slide sequence (or a part of it) in the diagram.
+
+    Input ports:
+      move_status (4): from JointMoveSource: [move_id, progress, done, stopped].
+      wam_state (14: q rad, v rad/s): the arm's measured state (recorded as each move's final q).
+      reader_status (abstract reader.ReaderStatus): the reader's attempts; a new successful attempt is a read.
+      damage (7): from DamageMonitor; damage[0] > 0.5 means the experimenter interrupts.
+      constrained (1, optional): the detector's latch; unconnected means the detector is off.
+    Output ports:
+      move_command (9): [move_id, duration s, destination q (7)] for JointMoveSource.
+      sequence_state (3): [done (0/1), success (0/1), moves commanded].
+    State: the command (discrete), bookkeeping [reads at move start, move end time, waiting], and a
+    PlannerHandle (abstract). Updated every 20 ms (an unrestricted update).
+    """
+
+    def __init__(self, durations, n_joints: int = 7, period: float = SEQUENCER_PERIOD):
+        super().__init__()
+        self._durations = durations
+        self._n = n_joints
+        self._status = self.DeclareVectorInputPort("move_status", 4)
+        self._state_in = self.DeclareVectorInputPort("wam_state", 2 * n_joints)
+        from .reader import ReaderStatus
+        self._reader = self.DeclareAbstractInputPort("reader_status", AbstractValue.Make(
+            ReaderStatus(read=False, message=None, attempts=(), last_reason=None, in_pass=False, speed=0.0)))
+        self._damage = self.DeclareVectorInputPort("damage", 7)
+        self._constrained = self.DeclareVectorInputPort("constrained", 1)
+        self._command = self.DeclareDiscreteState(np.zeros(n_joints + MOVE_COMMAND_SIZE))
+        # [reads before the current move, time the current move ended (NaN: still moving), moves commanded, done, success]
+        self._book = self.DeclareDiscreteState(np.array([0.0, np.nan, 0.0, 0.0, 0.0]))
+        self._handle = self.DeclareAbstractState(AbstractValue.Make(PlannerHandle()))
+        self.DeclareStateOutputPort("move_command", self._command)
+        self.DeclareVectorOutputPort("sequence_state", 3, self._CalcSequenceState,
+                                     prerequisites_of_calc={self.discrete_state_ticket(self._book)})
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._UpdateSequence)
+
+    def SetPlanner(self, context, planner: SequencePlanner, q_now) -> None:
+        """Starts a new sequence (context: this system's). q_now: where the arm is, to hold until the first move."""
+        context.get_mutable_abstract_state(self._handle).set_value(PlannerHandle(planner))
+        command = np.concatenate([[0.0, 1.0], np.asarray(q_now, dtype=float)])
+        context.get_mutable_discrete_state(self._command).set_value(command)
+        context.get_mutable_discrete_state(self._book).set_value(np.array([0.0, 0.0, 0.0, 0.0, 0.0]))
+
+    def GetPlanner(self, context) -> SequencePlanner:
+        return context.get_abstract_state(self._handle).get_value().planner
+
+    def _CalcSequenceState(self, context, output):
+        book = context.get_discrete_state(self._book).get_value()
+        output.SetFromVector([book[3], book[4], book[2]])
+
+    def _UpdateSequence(self, context, state):
+        planner = context.get_abstract_state(self._handle).get_value().planner
+        book = context.get_discrete_state(self._book).get_value().copy()
+        if planner is None or book[3] > 0.5:
+            return
+        t = context.get_time()
+        command = context.get_discrete_state(self._command).get_value()
+        move_id, progress, done, stopped = self._status.Eval(context)
+        if book[2] > 0 and move_id != command[0]:
+            return  # the move source has not picked up the commanded move yet
+        in_flight = book[2] > 0
+        damaged = self._damage.Eval(context)[0] > 0.5
+        if in_flight and not damaged:
+            if not (done > 0.5 or stopped > 0.5):
+                return
+            if np.isnan(book[1]):
+                book[1] = t  # the move just ended: let the arm settle before judging and moving on
+            if t - book[1] < SETTLE and not stopped > 0.5:
+                state.get_mutable_discrete_state(self._book).set_value(book)
+                return
+        reads = sum(1 for a in self._reader.Eval(context).attempts if a.read)
+        if in_flight or damaged:
+            constrained = bool(stopped > 0.5) or (self._constrained.HasValue(context)
+                                                  and self._constrained.Eval(context)[0] > 0.5)
+            planner.report(MoveOutcome(constrained=constrained, read=reads > book[0], damaged=damaged,
+                                       final_q=self._state_in.Eval(context)[:self._n].copy()))
+        if planner.done:
+            book[3], book[4] = 1.0, float(planner.result.success)
+            state.get_mutable_discrete_state(self._book).set_value(book)
+            return
+        move = planner.next_move()
+        duration = getattr(self._durations, "back" if move.is_return else move.phase)
+        state.get_mutable_discrete_state(self._command).set_value(
+            np.concatenate([[command[0] + 1.0, duration], move.destination]))
+        book[0], book[1], book[2] = reads, np.nan, book[2] + 1
+        state.get_mutable_discrete_state(self._book).set_value(book)
+
+
+EXP2_START_HEIGHT = 0.20  # m: Exp. 2 starts with the card 20 cm out from the slot, in front of it
+
+
+def start_configuration(station, phases, direction: str, anchors) -> np.ndarray:
+    """Where a sequence starts. Exp. 1 (slide only): the card inserted in the top of the gap (the entry end
+    for `direction`), as the paper's experimenter left it. Exp. 2: the card 20 cm in front of the slot."""
+    from .poses import card_pose_in_world, solve_card_pose
+    from .simulation import SwipeRequest, slot_path
+    seed = anchors.phases[phases[0]][0]
+    if phases[0] == "slide":
+        p_R, _ = slot_path(station.scenario, SwipeRequest(direction=direction))
+    else:
+        p_R = np.array([0.0, 0.0, EXP2_START_HEIGHT])
+    return solve_card_pose(station, card_pose_in_world(station, p_R), seed)
+
+
+def run_sequence(station, planner: SequencePlanner, q_start, time_limit: Optional[float] = None,
+                 record_html: Optional[str] = None, seed: Optional[int] = None) -> Dict:
+    """Simulates one behavioural sequence on a station built with_sequencer=True, from rest at q_start,
+    until the planner is done (or `time_limit` simulated seconds, a backstop behind the planner's bound).
+    Returns the planner's result and what the physics saw."""
+    from .simulation import make_simulator
+    sequencer = station.systems["sequencer"]
+    simulator = make_simulator(station, q_start, seed=seed)
+    context = simulator.get_mutable_context()
+    sequencer.SetPlanner(sequencer.GetMyMutableContextFromRoot(context), planner, q_start)
+    q = station.scenario.sequencer
+    longest = max(dc.astuple(q.move_duration))
+    time_limit = time_limit or 3 * q.max_moves * (longest + SETTLE + 2 * SEQUENCER_PERIOD)
+    if station.meshcat is not None and record_html:
+        station.meshcat.StartRecording(frames_per_second=30.0)
+    wall = time.perf_counter()
+    state_port = sequencer.GetOutputPort("sequence_state")
+    sequencer_context = sequencer.GetMyContextFromRoot(context)
+    timed_out = False
+    while state_port.Eval(sequencer_context)[0] < 0.5:
+        if context.get_time() >= time_limit:
+            timed_out = True
+            break
+        simulator.AdvanceTo(context.get_time() + 0.1)
+        if not np.all(np.isfinite(station.plant.GetPositionsAndVelocities(station.plant_context(context)))):
+            raise RuntimeError(f"the simulation diverged at t = {context.get_time():.3f} s")
+    wall = time.perf_counter() - wall
+    if station.meshcat is not None and record_html:
+        station.meshcat.StopRecording()
+        station.meshcat.PublishRecording()
+        with open(record_html, "w") as f:
+            f.write(station.meshcat.StaticHtml())
+    oracle = station.systems["reader"]
+    oracle_context = oracle.GetMyMutableContextFromRoot(context)
+    oracle.Finish(oracle_context)
+    status = oracle.GetStatus(oracle_context)
+    damage = station.diagram.GetOutputPort("damage").Eval(context)
+    reasons = [a.reason or "read" for a in status.attempts]
+    return dict(result=planner.result, timed_out=timed_out, sim_time_s=float(context.get_time()),
+                wall_time_s=float(wall), max_bend_deg=float(max(damage[1], damage[2])),
+                card_left_gap=bool(damage[3]), reader_reasons=reasons,
+                reader_reason=None if status.read else (status.last_reason or "missed_slot"))
