@@ -409,7 +409,7 @@ def _run_condition(task: _ConditionTask, on_trial: Callable[[str, bool], None],
             if should_stop() or not _parent_alive():
                 break
             record_html = None
-            if task.record_every and index % task.record_every == 1:
+            if task.record_every and index % task.record_every == 0:
                 record_html = str(replay_path(task.out_dir, condition, index))
                 Path(record_html).parent.mkdir(parents=True, exist_ok=True)
             seed = trial_seed(task.base_seed, condition.key, index)

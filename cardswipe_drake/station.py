@@ -160,7 +160,8 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     systems["loggers"] = {name: LogVectorOutput(port, builder, scenario.time_step) for name, port in (
         ("measured_torque", torques.measured), ("expected_torque", torques.expected),
         ("external_torque_estimate", torques.external), ("wam_state", wam_state),
-        ("desired_state", moves.GetOutputPort("desired_state")))}
+        ("desired_state", moves.GetOutputPort("desired_state")),
+        ("contact_stats", contacts.GetOutputPort("contact_stats")))}
 
     # Visualisation.
     if meshcat is not None:

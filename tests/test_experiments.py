@@ -36,10 +36,12 @@ TIME_COLUMNS = ("wall_time_s", "completed_at")
 class FakeReaderRunner:
     """Toy environment: phase p's destinations are (u, v, p / 2) with (u, v) in the unit square.
 
-    A move is blocked when start u > 0.9, insert v < 0.25 or slide u > 0.55. With the detector
+    A move is blocked when start u > 0.9, insert v < 0.2 or slide u > 0.7. With the detector
     a blocked move is reported constrained; without it the card is bent out (damaged) with
     probability 1/2 and the move otherwise goes on. An unblocked slide reads with probability
-    0.95 if v is within 0.2 of 0.3 (down) or 0.7 (up) and, in Exp 2, the insert had u < 0.6.
+    0.95 if v is within 0.3 of 0.35 (down) or 0.65 (up) and, in Exp 2, the insert had u < 0.7.
+    Random destinations read about a third of the time, so both labels appear early and the
+    memory changes the choices from the first trials on.
     """
 
     def __init__(self, scenario_yaml, options):
@@ -59,7 +61,7 @@ class FakeReaderRunner:
 
     @staticmethod
     def blocked(phase, u, v):
-        return {"start": u > 0.9, "insert": v < 0.25, "slide": u > 0.55}[phase]
+        return {"start": u > 0.9, "insert": v < 0.2, "slide": u > 0.7}[phase]
 
     def outcome(self, condition, move, insert_u, rng):
         if move.is_return:
@@ -71,9 +73,9 @@ class FakeReaderRunner:
             return MoveOutcome(damaged=bool(rng.random() < 0.5))
         if move.phase != "slide":
             return MoveOutcome()
-        target = 0.3 if condition.direction == DIRECTION_DOWN else 0.7
-        inserted = insert_u is None or insert_u < 0.6
-        return MoveOutcome(read=bool(abs(v - target) < 0.2 and inserted and rng.random() < 0.95))
+        target = 0.35 if condition.direction == DIRECTION_DOWN else 0.65
+        inserted = insert_u is None or insert_u < 0.7
+        return MoveOutcome(read=bool(abs(v - target) < 0.3 and inserted and rng.random() < 0.95))
 
     def __call__(self, condition, trial_index, seed, models, record_html):
         phases = list(condition.phases)
@@ -222,7 +224,7 @@ def test_same_seed_same_records_whatever_the_worker_count(tmp_path):
 
 
 def test_a_crashing_trial_is_recorded_and_teaches_nothing(tmp_path):
-    condition = CONDITIONS["exp1/both"]
+    condition = CONDITIONS["exp2/top-down"]
     summary = run(tmp_path, [condition], trials=5, options={"fail_at": [[condition.key, 2]]})
     with TrialStore.open_folder(tmp_path) as store:
         stored = store.load_trials(condition.key)
@@ -231,11 +233,12 @@ def test_a_crashing_trial_is_recorded_and_teaches_nothing(tmp_path):
     assert crashed.reason.startswith(ERROR_REASON_PREFIX) and "simulated divergence" in crashed.reason
     assert not crashed.success and crashed.moves == []
     assert "RuntimeError" in crashed.extra["error"]["traceback"]
-    # Trials 3 and 4 continued from the memory of trials 0 and 1 only.
-    runner, models = make_fake_runner(SCENARIO, {}), make_models(condition)
-    for i in (0, 1, 3, 4):
-        expected = runner(condition, i, trial_seed(11, condition.key, i), models, None)
-        assert stored[i].moves == expected.moves
+    # Trials 3 and 4 continued from the memory of trials 0 and 1 only ...
+    without_the_crash, _ = hand_loop(condition, (0, 1, 3, 4))
+    assert [stored[i].moves for i in (0, 1, 3, 4)] == [t.moves for t in without_the_crash]
+    # ... which matters: had trial 2 taught its labels, they would have moved elsewhere.
+    with_the_crash, _ = hand_loop(condition, range(5))
+    assert [t.moves for t in with_the_crash[3:]] != [t.moves for t in stored[3:]]
 
 
 def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path):
@@ -265,6 +268,13 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path):
         run(killed, conditions, options=options)
     run(killed, conditions, options=options, resume=True, workers=2)
     assert stored_rows(killed) == stored_rows(tmp_path / "whole")
+    # The resumed trials needed the rebuilt memory: with a fresh one trial 5 moves elsewhere.
+    condition = CONDITIONS["exp2/top-down"]
+    with TrialStore.open_folder(killed) as store:
+        resumed = store.load_trials(condition.key)[5]
+    fresh = make_fake_runner(SCENARIO, options)(condition, 5, resumed.seed, make_models(condition),
+                                                None)
+    assert fresh.moves != resumed.moves
 
 
 def test_an_existing_folder_is_never_overwritten_without_resume(tmp_path):
