@@ -158,6 +158,74 @@ def cmd_anchors(args) -> int:
     return 0
 
 
+def _experiment_detector(args, scenario, out_dir: Path) -> str:
+    """The background model the detector conditions use: --detector, or one calibrated once into the output
+    folder (and reused from there on --resume, so a resumed run uses the same model)."""
+    if args.detector:
+        return str(Path(args.detector).resolve())
+    path = out_dir / "background_model.npz"
+    if not path.exists():
+        from .calibration import calibrate
+        print(f"calibrating the background model ({args.calibration_samples} samples, mid-air) -> {path}",
+              file=sys.stderr)
+        model, _ = calibrate(scenario, samples=args.calibration_samples, signal=scenario.detector.signal,
+                             progress=not args.json)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        model.save(path)
+    return str(path.resolve())
+
+
+def _run_experiments(args, conditions) -> int:
+    from . import experiments
+    from .scenario import scenario_to_yaml
+    scenario = _load(args)
+    out_dir = Path(args.out)
+    options = {}
+    if any(c.detector for c in conditions):
+        options["detector_model"] = _experiment_detector(args, scenario, out_dir)
+    summary = experiments.run_conditions(
+        conditions, trials=args.trials, seed=scenario.seed if args.seed is None else args.seed,
+        workers=args.workers, out_dir=out_dir, resume=args.resume, runner_factory="cardswipe_drake.trials:make_runner",
+        record_every=args.record_every, progress=not args.json, scenario_yaml=scenario_to_yaml(scenario),
+        runner_options=options)
+    if args.json:
+        _print(summary, True)
+    else:
+        print("| condition | success | rate | 95% CI | paper | damaged | bound | wall s |")
+        print("|---|---|---|---|---|---|---|---|")
+        for key, row in summary.items():
+            low, high = row["ci95"]
+            print(f"| {key} | {row['successes']}/{row['trials']} | {row['success_rate']:.2f} | "
+                  f"[{low:.2f}, {high:.2f}] | {row['paper_success_rate']:.2f} | {row['damaged']} | "
+                  f"{row['bound_hits']} | {row['wall_time_s']:.0f} |")
+        print(f"report: {out_dir / 'report.md'}")
+    return 0
+
+
+def cmd_experiment(args) -> int:
+    from . import experiments
+    return _run_experiments(args, experiments.conditions_for(args.exp, args.condition))
+
+
+def cmd_reproduce(args) -> int:
+    from . import experiments
+    args.resume = args.resume or False
+    return _run_experiments(args, experiments.all_conditions())
+
+
+def _experiment_args(p):
+    _scenario_args(p)
+    p.add_argument("--trials", type=int, default=100, help="trials per condition (the paper: 100)")
+    p.add_argument("--seed", type=int, help="base seed (default: the scenario's)")
+    p.add_argument("--workers", type=int, help="processes, one condition each (default: the cores)")
+    p.add_argument("--out", default="runs/cardswipe", metavar="DIR", help="output folder (SQLite, CSV, report)")
+    p.add_argument("--resume", action="store_true", help="continue the conditions the folder already holds")
+    p.add_argument("--detector", metavar="model.npz", help="background model (default: calibrate into --out)")
+    p.add_argument("--calibration-samples", type=int, default=37790)
+    p.add_argument("--record-every", type=int, metavar="N", help="save a Meshcat replay of every N-th trial")
+    p.add_argument("--json", action="store_true")
+
+
 def _load_detector(path):
     if not path:
         return None
@@ -229,6 +297,17 @@ def build_parser() -> argparse.ArgumentParser:
     _visual_args(p)
     p.set_defaults(run=cmd_anchors)
 
+    p = verbs.add_parser("experiment", help="one of the paper's experiments (§VI): all or one condition")
+    p.add_argument("--exp", type=int, required=True, choices=[1, 2])
+    p.add_argument("--condition", help="Exp 1: neither, learning, detector, both; Exp 2: top-down, bottom-up, "
+                                       "top-down-no-learning, bottom-up-no-learning (default: all)")
+    _experiment_args(p)
+    p.set_defaults(run=cmd_experiment)
+
+    p = verbs.add_parser("reproduce", help="both experiments, every condition, figures and report.md")
+    _experiment_args(p)
+    p.set_defaults(run=cmd_reproduce)
+
     p = verbs.add_parser("diagram", help="draw the wired Diagram (GetGraphvizString)")
     _scenario_args(p)
     p.add_argument("--out", default="diagram.svg", metavar="F.svg|F.png")
@@ -243,10 +322,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from .detector import BackgroundModelFileError
+    from .experiments import ExperimentError
     from .scenario import ScenarioError
     try:
         return args.run(args)
-    except (ScenarioError, BackgroundModelFileError) as e:
+    except (ScenarioError, BackgroundModelFileError, ExperimentError) as e:
         print(f"cardswipe: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

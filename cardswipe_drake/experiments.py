@@ -543,15 +543,15 @@ def _first_difference(stored: str, expected: str) -> str:
 
 def _check_run_matches(store: TrialStore, out_dir: Path, expected: Mapping) -> None:
     stored = store.meta()
-    hints = {META_SCENARIO_YAML: "the scenario", META_SEEDS: "--seed",
-             META_RUNNER: "the trial runner or its options"}
+    hints = {META_SCENARIO_YAML: "scenario", META_SEEDS: "--seed",
+             META_RUNNER: "trial runner or runner options"}
     for key, value in expected.items():
         if stored.get(key) == value:
             continue
         detail = (_first_difference(stored.get(key, ""), value) if key == META_SCENARIO_YAML
                   else f": stored {stored.get(key)!r}, requested {value!r}")
         raise ExperimentError(
-            f"out_dir: {out_dir} holds trials made with another {hints[key]} ({key}){detail}; "
+            f"out_dir: {out_dir} holds trials made with a different {hints[key]} ({key}){detail}; "
             "use the same settings to continue it, or choose another --out folder")
 
 
@@ -700,9 +700,10 @@ def run_conditions(conditions, trials: int, seed: int, workers: Optional[int], o
         with TrialStore.open_folder(out_dir) as store:
             _prepare_store(store, out_dir, conditions, resume, expected_meta, session)
             counts = _stored_counts(store, conditions)
+        # A finished condition needs no worker (and no station built for it).
         tasks = [_ConditionTask(c, trials, seed, str(out_dir), factory, scenario_yaml,
                                 json.dumps(options, sort_keys=True), record_every)
-                 for c in conditions]
+                 for c in conditions if counts[c.key][0] < trials]
         bars = _ProgressBars(conditions, trials, counts, enabled=progress)
         try:
             _run_tasks(tasks, workers, bars)

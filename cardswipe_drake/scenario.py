@@ -129,8 +129,7 @@ class MoveDurations:
 @dc.dataclass
 class SequencerConfig:
     move_duration: MoveDurations = dc.field(default_factory=MoveDurations)
-    candidates: int = 1000  # destinations scored per decision (the paper: 1000)
-    neighbours: int = 3  # k of the k-NN (the paper: 3)
+    candidates: int = 1000  # destinations scored per decision (the paper: 1000; k = 3, learner.N_NEIGHBORS)
     max_moves: int = 40  # bound on phase moves per sequence, so no condition can loop forever
     consecutive_next_failures: int = 10  # rule (2): the next phase constrained this many times in a row
 
@@ -280,7 +279,6 @@ def validate(s: Scenario) -> None:
     for name in ("start", "insert", "slide", "back"):
         _finite_positive(f"sequencer.move_duration.{name}", getattr(q.move_duration, name))
     _require(q.candidates >= 1, "sequencer.candidates", ">= 1", q.candidates)
-    _require(q.neighbours >= 1, "sequencer.neighbours", ">= 1", q.neighbours)
     _require(q.max_moves >= 1, "sequencer.max_moves", ">= 1", q.max_moves)
     _require(q.consecutive_next_failures >= 1, "sequencer.consecutive_next_failures", ">= 1",
              q.consecutive_next_failures)

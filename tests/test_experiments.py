@@ -7,6 +7,7 @@ the real planner and the real PhaseModels, so the robot really learns from trial
 claims nothing about cards or readers.
 """
 
+import json
 import os
 import signal
 import sqlite3
@@ -305,6 +306,7 @@ def test_summary_csv_report_replays_and_progress(tmp_path, capsys):
     conditions = [CONDITIONS["exp1/detector"], CONDITIONS["exp2/bottom-up"]]
     summary = run(tmp_path, conditions, trials=5, record_every=2, progress=True)
     assert "exp1/detector" in capsys.readouterr().err
+    assert json.loads(json.dumps(summary)) == summary  # what `--json` prints
 
     connection = sqlite3.connect(tmp_path / DB_FILENAME)
     report = (tmp_path / "report.md").read_text(encoding="utf-8")

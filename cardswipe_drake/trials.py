@@ -1,0 +1,77 @@
+"""The physics behind an experiment trial: one behavioural sequence on the real station.
+
+`make_runner(scenario_yaml, options)` is the factory experiments.run_conditions calls once per worker process;
+the runner it returns builds (and caches) one station per detector setting and slide direction, and runs each
+trial from rest at the experiment's start configuration, with the condition's k-NN memory.
+
+options: {"detector_model": path of a BackgroundModel .npz (required for conditions with the detector)}.
+"""
+
+from typing import Dict, Optional, Tuple
+
+from pydrake.common.yaml import yaml_load_typed
+
+from .planner import SequencePlanner
+from .records import TrialRecord
+from .scenario import Scenario, validate
+
+
+class PhysicsTrialRunner:
+    """Runs trials of any condition; see experiments.TrialRunner for the contract."""
+
+    def __init__(self, scenario: Scenario, detector_model: Optional[str] = None):
+        self._scenario = scenario
+        self._detector_path = detector_model
+        self._detector = None
+        self._stations: Dict[Tuple[bool, str, bool], object] = {}
+
+    def _station(self, detector_on: bool, direction: str, record: bool):
+        key = (detector_on, direction, record)
+        if key not in self._stations:
+            from .anchors import compute_anchors
+            from .sequencer import start_configuration
+            from .station import build_station
+            detector = self._background_model() if detector_on else None
+            meshcat = None
+            if record:
+                from .visualization import start_meshcat
+                meshcat = start_meshcat()
+            station = build_station(self._scenario, meshcat=meshcat, detector=detector,
+                                    detector_signal=detector.signal if detector else "measured", with_sequencer=True)
+            anchors = compute_anchors(station, direction)
+            self._stations[key] = (station, anchors, {})
+        return self._stations[key]
+
+    def _background_model(self):
+        if self._detector is None:
+            if not self._detector_path:
+                raise ValueError("trial runner: a condition with the detector needs options['detector_model']")
+            from .detector import BackgroundModel
+            self._detector = BackgroundModel.load(self._detector_path)
+        return self._detector
+
+    def __call__(self, condition, trial_index: int, seed: int, models, record_html: Optional[str]) -> TrialRecord:
+        from .sequencer import run_sequence, start_configuration
+        station, anchors, starts = self._station(condition.detector, condition.direction, record_html is not None)
+        phases = list(condition.phases)
+        key = tuple(phases)
+        if key not in starts:
+            starts[key] = start_configuration(station, phases, condition.direction, anchors)
+        q_start = starts[key]
+        q = self._scenario.sequencer
+        planner = SequencePlanner(phases, {p: anchors.phases[p] for p in phases}, q_start, condition.learning,
+                                  rng_seed=seed, max_attempts=q.max_moves,
+                                  consecutive_next_failures=q.consecutive_next_failures, models=models,
+                                  n_candidates=q.candidates)
+        run = run_sequence(station, planner, q_start, record_html=record_html, seed=seed)
+        return TrialRecord.from_sequence_result(
+            condition.key, trial_index, seed, run["result"], max_bend_deg=run["max_bend_deg"],
+            sim_time_s=run["sim_time_s"], wall_time_s=run["wall_time_s"],
+            extra=dict(reader_reason=run["reader_reason"], reader_attempts=run["reader_reasons"],
+                       card_left_gap=run["card_left_gap"], timed_out=run["timed_out"]))
+
+
+def make_runner(scenario_yaml: str, options: Optional[dict] = None) -> PhysicsTrialRunner:
+    scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
+    validate(scenario)
+    return PhysicsTrialRunner(scenario, **(options or {}))
