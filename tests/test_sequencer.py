@@ -1,0 +1,64 @@
+"""The KnnSequencer in the real diagram: moves commanded, stopped by the detector, backtracked, recorded."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from cardswipe_drake import experiments
+from cardswipe_drake.anchors import compute_anchors
+from cardswipe_drake.detector import BackgroundModel
+from cardswipe_drake.learner import make_phase_models
+from cardswipe_drake.planner import SequencePlanner
+from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
+from cardswipe_drake.sequencer import run_sequence, start_configuration
+from cardswipe_drake.station import build_station
+
+
+def _always_constrained_model():
+    """A background model whose only occupied cell is far from any torque: every sample is 'constrained'."""
+    components = np.zeros((2, 7))
+    components[0, 0] = components[1, 1] = 1.0
+    return BackgroundModel(mean=np.zeros(7), components=components, cells={(10_000, 10_000)}, delta=0.25)
+
+
+def test_a_detector_that_always_fires_stops_every_phase_move_and_the_robot_backtracks():
+    scenario = load_scenario(overrides=["sequencer.max_moves=3"])
+    station = build_station(scenario, detector=_always_constrained_model(), with_sequencer=True)
+    anchors = compute_anchors(station, "down")
+    phases = ["start", "insert", "slide"]
+    q_start = start_configuration(station, phases, "down", anchors)
+    planner = SequencePlanner(phases, {p: anchors.phases[p] for p in phases}, q_start, learning=True, rng_seed=3,
+                              max_attempts=3, models=make_phase_models(phases, True))
+    run = run_sequence(station, planner, q_start)
+    result = run["result"]
+    assert result.reason == "bound" and not result.success
+    log = result.moves
+    phase_moves = [r for r in log if r.move.is_phase]
+    assert len(phase_moves) == 3 and all(r.outcome.constrained for r in phase_moves)
+    assert all(r.move.phase == "start" for r in phase_moves), "a constrained first phase is retried"
+    # Each constrained start attempt is followed by a return to where it began (rule 1, Fig. 6).
+    kinds = [r.move.kind for r in log]
+    assert kinds[:2] == ["phase", "return"]
+    for attempt, back in zip(log[::2], log[1::2]):
+        assert np.allclose(back.move.destination, attempt.move.origin)
+        # Stopped at once: the arm ended its attempt far closer to where it began than to the destination.
+        assert np.linalg.norm(attempt.outcome.final_q - attempt.move.origin) < \
+            0.5 * np.linalg.norm(attempt.move.destination - attempt.move.origin)
+    assert np.allclose(planner.models["start"].labels, [False] * 3)
+
+
+def _rows(out_dir):
+    with open(out_dir / "trials.csv") as f:
+        rows = list(csv.DictReader(f))
+    return [{k: v for k, v in row.items() if k not in ("wall_time_s", "completed_at")} for row in rows]
+
+
+def test_same_seed_same_records_on_the_real_physics(tmp_path):
+    scenario = load_scenario()
+    common = dict(trials=3, seed=11, workers=1, resume=False, runner_factory="cardswipe_drake.trials:make_runner",
+                  progress=False, scenario_yaml=scenario_to_yaml(scenario))
+    experiments.run_conditions(["exp1/learning"], out_dir=tmp_path / "a", **common)
+    experiments.run_conditions(["exp1/learning"], out_dir=tmp_path / "b", **common)
+    a, b = _rows(tmp_path / "a"), _rows(tmp_path / "b")
+    assert len(a) == 3 and a == b
