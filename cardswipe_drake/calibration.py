@@ -1,9 +1,10 @@
 """Building the background model (paper §IV-A): swipe in mid-air, record the torques, fit the PCA grid.
 
 The reader is removed (its collision geometry is not registered, Fig. 3a) and the robot performs the
-sequencer's own kind of movements with the card in its hand: minimum-jerk joint-space moves through start,
-insert and slide destinations drawn from the same anchor regions, top-down and bottom-up, with the same
-durations. The torque signal is recorded at 500 Hz until n samples (the paper: 37790 = 75.58 s).
+sequencer's own kinds of movement with the card in its hand ("in the same spatial region where the card
+reader is placed"): minimum-jerk joint-space moves from the experiments' start configurations through start,
+insert and slide destinations drawn from the same anchor regions, and back, top-down and bottom-up, with the
+sequencer's durations. The torque signal is recorded at 500 Hz until n samples (the paper: 37790 = 75.58 s).
 """
 
 import dataclasses as dc
@@ -35,18 +36,31 @@ def mid_air(scenario: Scenario) -> Scenario:
 
 
 def calibration_moves(station, rng: np.random.Generator, count: int):
-    """`count` (destination, duration) moves like the sequencer's: a start, an insert and a slide
-    destination per sequence, alternating top-down and bottom-up, each drawn from its anchors' region."""
+    """`count` (destination, duration) moves of the sequencer's own kinds, alternating top-down and bottom-up:
+    from the Exp. 2 start configuration through a start, an insert and a slide destination (each drawn from
+    its anchors' region), the returns the sequencer makes after a failure (slide -> insert -> start), back to
+    the start configuration; and the Exp. 1 slide from the top of the gap and back."""
     from .anchors import compute_anchors
     from .learner import sample_candidates
-    durations = station.scenario.sequencer.move_duration
-    regions = [compute_anchors(station, direction) for direction in ("down", "up")]
+    from .sequencer import start_configuration
+    d = station.scenario.sequencer.move_duration
     moves = []
+    directions = ("down", "up")
+    regions = {direction: compute_anchors(station, direction) for direction in directions}
+    homes = {direction: (start_configuration(station, ["start", "insert", "slide"], direction, regions[direction]),
+                         start_configuration(station, ["slide"], direction, regions[direction]))
+             for direction in directions}
+    cycle = 0
     while len(moves) < count:
-        anchors = regions[len(moves) // 3 % 2]
-        for phase in ("start", "insert", "slide"):
-            q = sample_candidates(anchors.phases[phase], n=1, rng=rng)[0]
-            moves.append((q, getattr(durations, phase)))
+        direction = directions[cycle % 2]
+        anchors, (exp2_home, exp1_home) = regions[direction], homes[direction]
+        start, insert, slide = (sample_candidates(anchors.phases[p], n=1, rng=rng)[0]
+                                for p in ("start", "insert", "slide"))
+        moves += [(exp2_home, d.start), (start, d.start), (insert, d.insert), (slide, d.slide),
+                  (insert, d.back), (start, d.back), (exp2_home, d.back),
+                  (exp1_home, d.start), (sample_candidates(anchors.phases["slide"], n=1, rng=rng)[0], d.slide),
+                  (exp1_home, d.back)]
+        cycle += 1
     return moves[:count]
 
 

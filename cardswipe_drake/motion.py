@@ -26,7 +26,8 @@ class JointMoveSource(LeafSystem):
     Input ports:
       measured_state (2n: q [rad], v [rad/s]): the arm's estimated state; a stop holds its q.
       stop (1, optional): > 0.5 stops the current move at once and holds the measured position (the paper's
-        reaction to a detected constraint). Stays stopped until a new move starts.
+        reaction to a detected constraint). Stays stopped until a new move starts. Ignored during a move's
+        first two samples, while the detector's latch (reset by the new move id) may still be the old move's.
       move_command (n + 2, optional): [move_id, duration s, destination q (n)]. A new move_id starts a
         minimum-jerk move from the current desired position (the sequencer's interface).
     Output ports:
@@ -112,7 +113,11 @@ class JointMoveSource(LeafSystem):
                 stopped, mode = 0.0, _MIN_JERK
                 self._write_plan(discrete_state.get_mutable_vector(self._plan_index), q0, q1, t0, duration,
                                  move_id, mode)
-        if not stopped and mode != _HOLD and self._stop.HasValue(context) and self._stop.Eval(context)[0] > 0.5:
+        # The detector clears its latch one sample after it sees a new move id, so a stop is honoured from the
+        # move's third sample on; before that the latch may still belong to the previous move.
+        fresh = context.get_time() - t0 < 2.5 * self._period
+        if (not stopped and mode != _HOLD and not fresh and self._stop.HasValue(context)
+                and self._stop.Eval(context)[0] > 0.5):
             q_hold = self._measured.Eval(context)[:n].copy()
             self._write_plan(discrete_state.get_mutable_vector(self._plan_index), q_hold, q_hold, t0, duration,
                              move_id, _HOLD, stopped=1.0)

@@ -19,6 +19,9 @@ from .planner import MoveOutcome, SequencePlanner
 
 SEQUENCER_PERIOD = 0.02  # s: decisions happen at move boundaries; the detector's stop is immediate anyway
 SETTLE = 0.05  # s at rest after each move before the next decision (as during calibration)
+# After an emergency stop the arm brakes onto the held position; the next move waits until it has, or the
+# braking torques (outside anything seen in free space) would stop that move too.
+STOP_SETTLE = 0.2  # s
 
 
 class PlannerHandle:
@@ -106,7 +109,7 @@ class KnnSequencer(LeafSystem):
                 return
             if np.isnan(book[1]):
                 book[1] = t  # the move just ended: let the arm settle before judging and moving on
-            if t - book[1] < SETTLE and not stopped > 0.5:
+            if t - book[1] < (STOP_SETTLE if stopped > 0.5 else SETTLE):
                 state.get_mutable_discrete_state(self._book).set_value(book)
                 return
         reads = sum(1 for a in self._reader.Eval(context).attempts if a.read)
