@@ -13,7 +13,7 @@ import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Adder, Gain, RandomSource
+from pydrake.systems.primitives import Adder, Gain, RandomSource, ZeroOrderHold
 
 
 @dc.dataclass(frozen=True)
@@ -31,17 +31,27 @@ def add_torque_sensing(builder: DiagramBuilder, control_plant, commanded_torque:
     if noise_std > 0:
         noise = builder.AddNamedSystem("torque_noise", RandomSource(RandomDistribution.kGaussian, n, period))
         scale = builder.AddNamedSystem("torque_noise_std", Gain(noise_std, n))
-        add = builder.AddNamedSystem("measured_torque", Adder(2, n))
+        add = builder.AddNamedSystem("commanded_plus_noise", Adder(2, n))
         builder.Connect(noise.get_output_port(0), scale.get_input_port())
         builder.Connect(commanded_torque, add.get_input_port(0))
         builder.Connect(scale.get_output_port(), add.get_input_port(1))
         measured = add.get_output_port()
-    model = builder.AddNamedSystem("expected_torque", InverseDynamics(control_plant))
+    model = builder.AddNamedSystem("inverse_dynamics", InverseDynamics(control_plant))
     builder.Connect(estimated_state, model.get_input_port_estimated_state())
     builder.Connect(planned_acceleration, model.get_input_port_desired_acceleration())
+    # The WAM reports one torque sample per 2 ms heartbeat: hold each signal, so that the detector (which reads
+    # during its update) and the loggers (which read when they publish) see the very same samples.
+    measured = _sampled(builder, "measured_torque_500hz", measured, n, period)
+    expected = _sampled(builder, "expected_torque", model.get_output_port(), n, period)
     negate = builder.AddNamedSystem("negate_expected", Gain(-1.0, n))
     residual = builder.AddNamedSystem("external_torque_estimate", Adder(2, n))
-    builder.Connect(model.get_output_port(), negate.get_input_port())
+    builder.Connect(expected, negate.get_input_port())
     builder.Connect(measured, residual.get_input_port(0))
     builder.Connect(negate.get_output_port(), residual.get_input_port(1))
-    return TorqueSignals(measured=measured, expected=model.get_output_port(), external=residual.get_output_port())
+    return TorqueSignals(measured=measured, expected=expected, external=residual.get_output_port())
+
+
+def _sampled(builder, name, port, n, period):
+    hold = builder.AddNamedSystem(name, ZeroOrderHold(period, n))
+    builder.Connect(port, hold.get_input_port())
+    return hold.get_output_port()
