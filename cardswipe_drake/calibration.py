@@ -103,12 +103,16 @@ def record_free_space(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: 
 PAUSE = 0.05  # s at rest between moves, as the sequencer leaves between phases
 
 
-def calibrate(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: str = "measured",
-              delta: Optional[float] = None, components: int = 2, progress: bool = True):
-    """(BackgroundModel, CalibrationRun): the paper's background model fitted on mid-air swipes."""
+def calibrate(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: Optional[str] = None,
+              delta: Optional[float] = None, components: Optional[int] = None, progress: bool = True):
+    """(BackgroundModel, CalibrationRun): the background model fitted on mid-air swipes. Signal, delta and
+    components default to the scenario's detector section (the paper's method: measured, 1/4, 2)."""
+    d = scenario.detector
+    signal = d.signal if signal is None else signal
     run = record_free_space(scenario, samples, signal, progress)
-    model = BackgroundModel.fit(run.torques, delta=scenario.detector.delta if delta is None else delta,
-                                components=components, scenario_name=scenario_to_yaml(scenario), signal=signal)
+    model = BackgroundModel.fit(run.torques, delta=d.delta if delta is None else delta,
+                                components=d.components if components is None else components,
+                                scenario_name=scenario_to_yaml(scenario), signal=signal)
     return model, run
 
 

@@ -91,7 +91,7 @@ def cmd_calibrate(args) -> int:
     from .calibration import calibrate, summary
     scenario = _load(args)
     model, run = calibrate(scenario, samples=args.samples, signal=args.signal, delta=args.delta,
-                           progress=not args.json)
+                           components=args.components, progress=not args.json)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     out = str(model.save(args.out))
     np.savez_compressed(_torques_path(args.out), torques=run.torques, times=run.times)
@@ -99,7 +99,7 @@ def cmd_calibrate(args) -> int:
     if args.json:
         _print(result, True)
     else:
-        print(f"{result['samples']} samples of {args.signal} torque, |S| = {result['cells']} cells at delta = "
+        print(f"{result['samples']} samples of {model.signal} torque, |S| = {result['cells']} cells at delta = "
               f"{result['delta']:g}; first two components explain {100 * result['first_two_components']:.1f}% "
               f"of the variance (the paper: 88.6%)\nexplained variance ratio: "
               + " ".join(f"{v:.4f}" for v in result["explained_variance_ratio"]) + f"\nwrote {out}")
@@ -168,8 +168,7 @@ def _experiment_detector(args, scenario, out_dir: Path) -> str:
         from .calibration import calibrate
         print(f"calibrating the background model ({args.calibration_samples} samples, mid-air) -> {path}",
               file=sys.stderr)
-        model, _ = calibrate(scenario, samples=args.calibration_samples, signal=scenario.detector.signal,
-                             progress=not args.json)
+        model, _ = calibrate(scenario, samples=args.calibration_samples, progress=not args.json)
         out_dir.mkdir(parents=True, exist_ok=True)
         model.save(path)
     return str(path.resolve())
@@ -276,8 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = verbs.add_parser("calibrate", help="the background model: swipe in mid-air, fit the PCA grid (§IV-A)")
     _scenario_args(p)
     p.add_argument("--samples", type=int, default=37790, help="torque vectors at 500 Hz (the paper: 37790)")
-    p.add_argument("--signal", default="measured", choices=["measured", "residual"],
-                   help="raw measured torque (the paper) or measured - expected")
+    p.add_argument("--signal", choices=["measured", "residual"],
+                   help="raw measured torque (the paper) or measured - expected (default: the scenario's)")
+    p.add_argument("--components", type=int, help="principal components kept (default: the scenario's)")
     p.add_argument("--delta", type=float, help="discretisation sensitivity (default: the scenario's)")
     p.add_argument("--out", default="background_model.npz", metavar="model.npz")
     p.add_argument("--json", action="store_true")

@@ -3,6 +3,8 @@
 Neither feeds the robot: the robot knows only its joint torques and the reader's output.
 """
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
@@ -38,9 +40,9 @@ class ContactMonitor(LeafSystem):
         n_hydro, n_point = results.num_hydroelastic_contacts(), results.num_point_pair_contacts()
         total = 0.0
         for i in range(n_hydro):
-            total += np.linalg.norm(results.hydroelastic_contact_info(i).F_Ac_W().translational())
+            total += math.hypot(*results.hydroelastic_contact_info(i).F_Ac_W().translational())
         for i in range(n_point):
-            total += np.linalg.norm(results.point_pair_contact_info(i).contact_force())
+            total += math.hypot(*results.point_pair_contact_info(i).contact_force())
         steps_hydro, peak, first, _, steps_point = context.get_discrete_state(self._stats).get_value()
         if np.isnan(first) and total > CONTACT_FORCE_THRESHOLD:
             first = context.get_time()
@@ -92,6 +94,8 @@ class DamageMonitor(LeafSystem):
                 pts = np.stack([xs, np.zeros(6), zs], axis=1) - np.array(seg.p_CBo)
                 self._edge_points.append((seg.body_index, pts.T.copy()))
         self._half_thickness = scenario.card.thickness / 2
+        # Which sample points lie on the bottom edge (row 0 of each segment's six).
+        self._edge_row = np.tile(np.repeat([True, False], 3), len(self._edge_points))
         self._X_RW = X_WR.inverse()
         r = scenario.reader
         self._gap_half = r.gap / 2
@@ -117,25 +121,28 @@ class DamageMonitor(LeafSystem):
             np.array([damaged, max_h, max_l, left_gap, was_in, wall_pen, floor_pen]))
 
     def _edge_inside_and_out(self, poses):
-        """(edge inside the slot, edge forced out, wall penetration [m], floor penetration [m])."""
-        inside = out = False
-        wall = floor = 0.0
-        for body_index, pts in self._edge_points:
-            X_RB = self._X_RW @ poses[body_index]
-            p_R = X_RB.rotation().matrix() @ pts + X_RB.translation().reshape(3, 1)
-            over_reader = np.abs(p_R[0]) < self._half_length
-            in_slot = over_reader & (np.abs(p_R[1]) < self._half_gap) & (p_R[2] < self._depth)
-            inside |= bool(in_slot[:3].any())
-            out |= bool((over_reader[:3] & ((p_R[2, :3] > self._depth + 1e-3)
-                                            | (np.abs(p_R[1, :3]) > self._half_gap + 2e-3)) & (p_R[2, :3] > -1e-3)).any())
-            # Depth inside a wall box = the smallest distance to its faces (side toward the gap, top, outside);
-            # the card's faces are +-t/2 from its mid-plane.
-            y = np.abs(p_R[1])
-            depth_in_wall = np.minimum(np.minimum(y + self._half_thickness - self._gap_half, self._depth - p_R[2]),
-                                       self._half_width - y)
-            wall = max(wall, float(np.max(np.where(over_reader & (p_R[2] > 0.0), depth_in_wall, 0.0))))
-            floor = max(floor, float(np.max(np.where(over_reader[:3], -p_R[2, :3], 0.0))))
+        """(edge inside the slot, edge forced out, wall penetration [m], floor penetration [m]), for all
+        sample points of all bottom segments at once."""
+        p_R = np.concatenate([self._in_reader(poses[body_index], pts) for body_index, pts in self._edge_points],
+                             axis=1)
+        x, y, z = p_R
+        edge = self._edge_row
+        over_reader = np.abs(x) < self._half_length
+        y_abs = np.abs(y)
+        inside = bool((over_reader & edge & (y_abs < self._half_gap) & (z < self._depth)).any())
+        out = bool((over_reader & edge & ((z > self._depth + 1e-3) | (y_abs > self._half_gap + 2e-3))
+                    & (z > -1e-3)).any())
+        # Depth inside a wall box = the smallest distance to its faces (side toward the gap, top, outside);
+        # the card's faces are +-t/2 from its mid-plane.
+        depth_in_wall = np.minimum(np.minimum(y_abs + self._half_thickness - self._gap_half, self._depth - z),
+                                   self._half_width - y_abs)
+        wall = float(np.max(np.where(over_reader & (z > 0.0), depth_in_wall, 0.0)))
+        floor = float(np.max(np.where(over_reader & edge, -z, 0.0)))
         return inside, out, max(wall, 0.0), max(floor, 0.0)
+
+    def _in_reader(self, X_WB, pts):
+        X_RB = self._X_RW @ X_WB
+        return X_RB.rotation().matrix() @ pts + X_RB.translation().reshape(3, 1)
 
 
 def _instance_q_start(plant, card: CardModel) -> int:

@@ -133,9 +133,13 @@ class JointMoveSource(LeafSystem):
             progress = s
         elif mode == _POLYNOMIAL:
             trajectory = context.get_abstract_state(self._trajectory_index).get_value()
-            tc = min(max(t, trajectory.start_time()), trajectory.end_time())
-            self._write_sample(discrete_state, trajectory.value(tc).ravel(),
-                               trajectory.EvalDerivative(tc, 1).ravel(), trajectory.EvalDerivative(tc, 2).ravel())
+            if trajectory.start_time() < t < trajectory.end_time():
+                self._write_sample(discrete_state, trajectory.value(t).ravel(), trajectory.EvalDerivative(t, 1).ravel(),
+                                   trajectory.EvalDerivative(t, 2).ravel())
+            else:  # before or after the trajectory the arm rests at its end point: no velocity, no acceleration
+                tc = min(max(t, trajectory.start_time()), trajectory.end_time())
+                q = trajectory.value(tc).ravel()
+                self._write_sample(discrete_state, q, 0.0 * q, 0.0 * q)
             progress = min(1.0, max(0.0, (t - t0) / duration))
         else:
             progress = 1.0

@@ -61,13 +61,13 @@ def solve_card_pose(station, X_WC: RigidTransform, q_seed, position_tolerance=1e
 
 
 def straight_line_trajectory(station, p_R_start, p_R_end, duration: float, t_start: float, q_seed,
-                             waypoints: int = 9, tilt_deg: float = 0.0) -> PiecewisePolynomial:
+                             waypoints: int = 25, tilt_deg: float = 0.0) -> PiecewisePolynomial:
     """A joint trajectory that moves the card's bottom-edge midpoint along a straight line in R with a
     minimum-jerk timing law (IK at waypoints, cubic spline with zero end velocities)."""
     return polyline_trajectory(station, [p_R_start, p_R_end], [duration], t_start, q_seed, waypoints, tilt_deg)
 
 
-def polyline_trajectory(station, points_R, durations, t_start: float, q_seed, waypoints: int = 9,
+def polyline_trajectory(station, points_R, durations, t_start: float, q_seed, waypoints: int = 25,
                         tilt_deg: float = 0.0) -> PiecewisePolynomial:
     """Straight legs between successive points (in R), each with its own minimum-jerk timing, stitched into one
     joint trajectory through IK waypoints (each solved from the previous one, so the arm never switches

@@ -347,10 +347,11 @@ class ReadModel:
     # Abstract state values are cloned by Drake every update; keep that to a few list copies.
     def __copy__(self) -> "ReadModel":
         other = object.__new__(ReadModel)
-        other.__dict__.update(self.__dict__)
-        other._buf_t = list(self._buf_t)
-        other._buf_u = list(self._buf_u)
-        other._attempts = list(self._attempts)
+        values = self.__dict__.copy()  # one dict copy is faster than an update and three attribute writes
+        values["_buf_t"] = self._buf_t[:]
+        values["_buf_u"] = self._buf_u[:]
+        values["_attempts"] = self._attempts[:]
+        other.__dict__ = values
         return other
 
     def __deepcopy__(self, memo) -> "ReadModel":
@@ -558,6 +559,11 @@ class CardReaderOracle(LeafSystem):
     Construction: stripe (StripeSpec), reader (ReaderSpec), X_WR (the reader frame in world), segments (objects
     with body_index, x_range, z_range, p_CBo in C, m; e.g. card.CardSegment after add_card).
     The head point is H = (0, head_wall * slot_gap / 2, head_height) in R, y_H = -head_wall * y_R.
+
+    Cost per update: the geometry is plain-float arithmetic on the few bodies that carry the track or the bottom
+    edge (never numpy on the whole pose list). The in-slot test runs first, and a card whose bottom edge is not
+    in the slot skips the head geometry (the ReadModel ignores it then); a card far from the slot is rejected
+    from one body's position and a bound on the card's extent.
     """
 
     def __init__(self, stripe: StripeSpec, reader: ReaderSpec, X_WR: RigidTransform, segments: Sequence):
@@ -566,15 +572,25 @@ class CardReaderOracle(LeafSystem):
         self._stripe = stripe
         self._reader = reader
         pieces, bottoms, z_lo, z_hi = _precompute_segments(stripe, segments)
-        self._pieces = pieces
-        self._bottom_edges = bottoms  # [(body_index, (3, n) sample points in B)]
         self._card_z_lo, self._card_z_hi = z_lo, z_hi
+        # Track pieces as float tuples: (body, x_lo, x_hi, y_stripe, z_track, x_CBo, z_CBo).
+        self._pieces = [(p.body_index, float(p.x_lo), float(p.x_hi), float(p.y_stripe), float(p.z_track),
+                         float(p.x_CBo), float(p.z_CBo)) for p in pieces]
+        # Bottom edges: every sample point of a body lies on one line of its frame B, (x, y_B, z_B).
+        self._bottom_edges = [(body, [float(x) for x in P_B[0]], float(P_B[1, 0]), float(P_B[2, 0]))
+                              for body, P_B in bottoms]
+        self._bodies = sorted({p[0] for p in self._pieces} | {b[0] for b in self._bottom_edges})
+        self._anchor, self._anchor_reach = _far_rejection_bound(segments, self._bottom_edges[0][0])
         X_WR = RigidTransform(X_WR)
-        self._X_RW = X_WR.inverse()
+        self._X_RW = _rows(X_WR.inverse())
         R_WR = X_WR.rotation().matrix()
-        self._p_WH = X_WR.multiply(np.array([0.0, reader.head_wall * reader.slot_gap / 2, reader.head_height]))
-        self._y_WH = R_WR[:, 1] * -reader.head_wall
-        self._x_WR = R_WR[:, 0].copy()
+        self._p_WH = tuple(X_WR.multiply(np.array([0.0, reader.head_wall * reader.slot_gap / 2,
+                                                   reader.head_height])).tolist())
+        self._y_WH = tuple((R_WR[:, 1] * -reader.head_wall).tolist())
+        self._x_WR = tuple(R_WR[:, 0].tolist())
+        self._slot_half_length = reader.slot_length / 2
+        self._slot_half_gap = reader.slot_gap / 2
+        self._slot_depth = reader.slot_depth
 
         self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self._model_index = self.DeclareAbstractState(AbstractValue.Make(ReadModel(stripe, reader)))
@@ -605,62 +621,90 @@ class CardReaderOracle(LeafSystem):
         return _copy_model(self._model(context))
 
     def Observe(self, body_poses: Sequence[RigidTransform]) -> HeadObservation:
-        """The head's view of the card for these body poses (what the periodic update feeds the model)."""
-        u, gap, offset, facing, x_up = self._observe_stripe(body_poses)
+        """The head's view of the card for these body poses (what the periodic update feeds the model; the
+        update skips u, stripe_gap, track_offset, facing and x_up when in_slot is False, as the model does)."""
+        rows = self._body_rows(body_poses)
+        u, gap, offset, facing, x_up = self._observe_stripe(rows)
         return HeadObservation(u=u, stripe_gap=gap, track_offset=offset, facing=facing,
-                               in_slot=self._card_in_slot(body_poses), x_up=x_up)
+                               in_slot=self._card_in_slot(rows), x_up=x_up)
 
     # ---------------------------------------------------------------- private
     def _model(self, context: Context) -> ReadModel:
         return context.get_abstract_state(self._model_index).get_value()
 
     def _UpdateModel(self, context: Context, state: State) -> EventStatus:
-        poses = self._poses_port.Eval(context)
-        u, gap, offset, facing, x_up = self._observe_stripe(poses)
-        in_slot = self._card_in_slot(poses)
+        rows = self._body_rows_if_near(self._poses_port.Eval(context))
+        in_slot = rows is not None and self._card_in_slot(rows)
+        # Out of the slot the model only notes that the head is not covered: the head geometry is not needed.
+        u, gap, offset, facing, x_up = self._observe_stripe(rows) if in_slot else _NO_OBSERVATION
         # `state` holds Drake's own copy of the model, so stepping it in place leaves `context` untouched.
         model = state.get_mutable_abstract_state(self._model_index).get_mutable_value()
         model.step(context.get_time(), u, gap, offset, facing, in_slot, x_up)
         return EventStatus.Succeeded()
 
-    def _observe_stripe(self, poses) -> Tuple[float, float, float, bool, float]:
+    def _body_rows(self, poses) -> dict:
+        """{body index: its pose X_WB as three float rows [R | p]} for the bodies the oracle looks at."""
+        return {body: poses[body].GetAsMatrix34().tolist() for body in self._bodies}
+
+    def _body_rows_if_near(self, poses) -> Optional[dict]:
+        """_body_rows, or None when the anchor body is so far from the slot that no point of the card can be in
+        it (the in-slot test would be False)."""
+        m = poses[self._anchor].GetAsMatrix34().tolist()
+        x, y, z = _transform_point(self._X_RW, m[0][3], m[1][3], m[2][3])
+        dx = max(abs(x) - self._slot_half_length, 0.0)
+        dy = max(abs(y) - self._slot_half_gap, 0.0)
+        dz = max(z - self._slot_depth, 0.0)
+        if dx * dx + dy * dy + dz * dz > self._anchor_reach * self._anchor_reach:
+            return None
+        rows = {body: poses[body].GetAsMatrix34().tolist() for body in self._bodies if body != self._anchor}
+        rows[self._anchor] = m
+        return rows
+
+    def _observe_stripe(self, rows) -> Tuple[float, float, float, bool, float]:
         """(u, stripe_gap, track_offset, facing, x_up) from the piece of track nearest the head along x."""
+        hx, hy, hz = self._p_WH
         best = None
-        best_key = (math.inf, math.inf)
+        best_outside = best_gap = math.inf
         for piece in self._pieces:
-            X_WB = poses[piece.body_index]
-            p_BH = X_WB.inverse().multiply(self._p_WH)
-            x = float(p_BH[0])
-            outside = max(piece.x_lo - x, x - piece.x_hi, 0.0)
+            m = rows[piece[0]]
+            dx, dy, dz = hx - m[0][3], hy - m[1][3], hz - m[2][3]
+            x = m[0][0] * dx + m[1][0] * dy + m[2][0] * dz  # p_BH = R_WB^T (p_WH - p_WB)
+            outside = max(piece[1] - x, x - piece[2], 0.0)
             if outside > _HINGE_SLACK:
                 continue
-            key = (outside, abs(float(p_BH[1]) - piece.y_stripe))
-            if key < best_key:
-                best, best_key = (piece, X_WB, p_BH), key
+            y = m[0][1] * dx + m[1][1] * dy + m[2][1] * dz
+            gap = abs(y - piece[3])
+            if outside < best_outside or (outside == best_outside and gap < best_gap):
+                z = m[0][2] * dx + m[1][2] * dy + m[2][2] * dz
+                best, best_outside, best_gap = (piece, m, x, z), outside, gap
         if best is None:
-            return _NAN, _NAN, _NAN, False, _NAN
-        piece, X_WB, p_BH = best
-        z_C = float(p_BH[2]) + piece.z_CBo
-        if not self._card_z_lo <= z_C <= self._card_z_hi:
-            return _NAN, _NAN, _NAN, False, _NAN
-        R_WB = X_WB.rotation().matrix()
-        facing = float(R_WB[:, 1] @ self._y_WH) < 0.0
-        x_up = float(R_WB[:, 0] @ self._x_WR)
-        u = float(p_BH[0]) + piece.x_CBo
-        gap = abs(float(p_BH[1]) - piece.y_stripe)
-        offset = float(p_BH[2]) - piece.z_track
-        return u, gap, offset, facing, x_up
+            return _NO_OBSERVATION
+        piece, m, x, z = best
+        if not self._card_z_lo <= z + piece[6] <= self._card_z_hi:
+            return _NO_OBSERVATION
+        yh, xr = self._y_WH, self._x_WR
+        facing = m[0][1] * yh[0] + m[1][1] * yh[1] + m[2][1] * yh[2] < 0.0
+        x_up = m[0][0] * xr[0] + m[1][0] * xr[1] + m[2][0] * xr[2]
+        return x + piece[5], best_gap, z - piece[4], facing, x_up
 
-    def _card_in_slot(self, poses) -> bool:
+    def _card_in_slot(self, rows) -> bool:
         """Some point of the card's bottom edge lies in the slot: within its length, between the walls,
         below the top face."""
-        r = self._reader
-        for body_index, P_B in self._bottom_edges:
-            P_R = (self._X_RW @ poses[body_index]).multiply(P_B)
-            inside = ((np.abs(P_R[0]) <= r.slot_length / 2) & (np.abs(P_R[1]) < r.slot_gap / 2)
-                      & (P_R[2] < r.slot_depth))
-            if inside.any():
-                return True
+        half_length, half_gap, depth = self._slot_half_length, self._slot_half_gap, self._slot_depth
+        for body, xs, y_B, z_B in self._bottom_edges:
+            (ax, ay, az), (bx, by, bz) = _edge_line_in_reader(self._X_RW, rows[body], y_B, z_B)
+            # The samples lie on the segment between the end samples: reject a body whose two ends are both
+            # beyond the same face of the slot, without looking at the samples in between.
+            x0, x1 = ax + bx * xs[0], ax + bx * xs[-1]
+            y0, y1 = ay + by * xs[0], ay + by * xs[-1]
+            z0, z1 = az + bz * xs[0], az + bz * xs[-1]
+            if (z0 >= depth and z1 >= depth) or (y0 >= half_gap and y1 >= half_gap) or \
+                    (y0 <= -half_gap and y1 <= -half_gap) or (x0 > half_length and x1 > half_length) or \
+                    (x0 < -half_length and x1 < -half_length):
+                continue
+            for x in xs:
+                if abs(ax + bx * x) <= half_length and abs(ay + by * x) < half_gap and az + bz * x < depth:
+                    return True
         return False
 
     def _CalcRead(self, context: Context, output: BasicVector) -> None:
@@ -671,6 +715,51 @@ class CardReaderOracle(LeafSystem):
 
     def _CalcStatus(self, context: Context, output: AbstractValue) -> None:
         output.set_value(self._model(context).status())
+
+
+_NO_OBSERVATION = (_NAN, _NAN, _NAN, False, _NAN)
+
+
+def _rows(X: RigidTransform) -> list:
+    return X.GetAsMatrix34().tolist()
+
+
+def _transform_point(m, x, y, z) -> Tuple[float, float, float]:
+    return (m[0][0] * x + m[0][1] * y + m[0][2] * z + m[0][3],
+            m[1][0] * x + m[1][1] * y + m[1][2] * z + m[1][3],
+            m[2][0] * x + m[2][1] * y + m[2][2] * z + m[2][3])
+
+
+def _edge_line_in_reader(m_RW, m_WB, y_B, z_B):
+    """The line {(x, y_B, z_B) in B} in R as (point at x = 0, direction per unit x): P_R(x) = a + b x."""
+    # Column x of R_WB, and the point (0, y_B, z_B) of B, in W; then both in R.
+    bw = (m_WB[0][0], m_WB[1][0], m_WB[2][0])
+    aw = (m_WB[0][1] * y_B + m_WB[0][2] * z_B + m_WB[0][3],
+          m_WB[1][1] * y_B + m_WB[1][2] * z_B + m_WB[1][3],
+          m_WB[2][1] * y_B + m_WB[2][2] * z_B + m_WB[2][3])
+    a = _transform_point(m_RW, *aw)
+    b = (m_RW[0][0] * bw[0] + m_RW[0][1] * bw[1] + m_RW[0][2] * bw[2],
+         m_RW[1][0] * bw[0] + m_RW[1][1] * bw[1] + m_RW[1][2] * bw[2],
+         m_RW[2][0] * bw[0] + m_RW[2][1] * bw[1] + m_RW[2][2] * bw[2])
+    return a, b
+
+
+def _far_rejection_bound(segments, anchor_body: int) -> Tuple[int, float]:
+    """(anchor body, reach): every point of the card lies within `reach` of the anchor body's origin, however
+    the card bends. card.py's hinges keep each segment rigid and join neighbours along their shared edges, so a
+    path along the card between two of its points keeps its flat length, at most the card's length plus its
+    height; the anchor's origin is within its farthest corner of its own segment. Doubled: segments whose
+    hinges are not on their edges, and margin; the bound only matters for a card tens of cm from the slot."""
+    segments = list(segments)
+    x_lo = min(s.x_range[0] for s in segments)
+    x_hi = max(s.x_range[1] for s in segments)
+    z_lo = min(s.z_range[0] for s in segments)
+    z_hi = max(s.z_range[1] for s in segments)
+    anchor = next(s for s in segments if int(s.body_index) == anchor_body)
+    p = np.asarray(anchor.p_CBo, dtype=float)
+    corners = [np.array([x, 0.0, z]) for x in anchor.x_range for z in anchor.z_range]
+    to_own_material = max(float(np.linalg.norm(c - p)) for c in corners)
+    return anchor_body, 2.0 * ((x_hi - x_lo) + (z_hi - z_lo) + to_own_material)
 
 
 def _copy_model(model: ReadModel) -> ReadModel:

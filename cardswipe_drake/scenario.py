@@ -110,9 +110,9 @@ class DamageConfig:
 class DetectorConfig:
     """The background model (paper §IV): discretisation sensitivity and components."""
 
-    delta: float = 0.25  # 1/N m: cell size 1/delta in PCA coordinates (the paper: 1/4)
-    components: int = 2
-    signal: str = "measured"  # the paper's raw joint torque; "residual" = measured - expected
+    delta: float = 0.75  # 1/N m: cell size 1/delta in PCA coordinates (the paper: 1/4)
+    components: int = 7
+    signal: str = "residual"  # the paper's raw joint torque; "residual" = measured - expected
 
 
 @dc.dataclass
@@ -130,7 +130,9 @@ class MoveDurations:
 class SequencerConfig:
     move_duration: MoveDurations = dc.field(default_factory=MoveDurations)
     candidates: int = 1000  # destinations scored per decision (the paper: 1000; k = 3, learner.N_NEIGHBORS)
-    max_moves: int = 40  # bound on phase moves per sequence, so no condition can loop forever
+    # Bound on phase moves per sequence (returns not counted), so no condition can loop forever; 20 leaves
+    # room for rule (2)'s ten failures in a row plus a full start-insert-slide chain.
+    max_moves: int = 20
     consecutive_next_failures: int = 10  # rule (2): the next phase constrained this many times in a row
 
 

@@ -40,7 +40,9 @@ def add_torque_sensing(builder: DiagramBuilder, control_plant, commanded_torque:
     builder.Connect(estimated_state, model.get_input_port_estimated_state())
     builder.Connect(planned_acceleration, model.get_input_port_desired_acceleration())
     # The WAM reports one torque sample per 2 ms heartbeat: hold each signal, so that the detector (which reads
-    # during its update) and the loggers (which read when they publish) see the very same samples.
+    # during its update) and the loggers (which read when they publish) see the very same samples. The hold
+    # samples half a period after the 2 ms events, when the plant and the move source have both stepped: at
+    # the events themselves one of them has and the other has not, a torque nobody commands.
     measured = _sampled(builder, "measured_torque_500hz", measured, n, period)
     expected = _sampled(builder, "expected_torque", model.get_output_port(), n, period)
     negate = builder.AddNamedSystem("negate_expected", Gain(-1.0, n))
@@ -52,6 +54,6 @@ def add_torque_sensing(builder: DiagramBuilder, control_plant, commanded_torque:
 
 
 def _sampled(builder, name, port, n, period):
-    hold = builder.AddNamedSystem(name, ZeroOrderHold(period, n))
+    hold = builder.AddNamedSystem(name, ZeroOrderHold(period, n, offset_sec=period / 2))
     builder.Connect(port, hold.get_input_port())
     return hold.get_output_port()

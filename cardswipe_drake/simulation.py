@@ -27,8 +27,6 @@ SETTLE_TIME = 0.2  # s before a motion starts, so every run begins at rest
 # 0.03 mm into the head's wall (0.25 mm from the slot's centre line; the card's face is 0.38 mm from its own).
 SEATED_HEIGHT = 0.1e-3  # m
 HEAD_SIDE_AIM = 0.25e-3  # m toward the head wall
-HOVER_HEIGHT = 1.0e-3  # m: where a slide starts, clear of the floor
-PRESS_TIME = 0.1  # s to settle the edge onto the floor before sliding
 
 
 @dc.dataclass(frozen=True)
@@ -54,7 +52,9 @@ class SwipeRequest:
 
     direction: "down" (top-down) or "up" (bottom-up) along the vertical slot.
     speed: mean speed of the card along the slot, m/s (the timing is minimum-jerk: the peak is 1.875x).
-    offset_mm: aim error (across the gap y_R, height above the floor z_R), mm, added to the well-aimed path.
+    offset_mm: aim error (across the gap y_R, height above the floor z_R), mm. A slide that starts in the gap
+      starts well seated and this aims its END (a slide aimed into a wall); one that starts outside is offset
+      along its whole line (an approach that misses the slot).
     tilt_deg: roll of the card about the slot's direction (leaning toward a wall), degrees.
     start: "in-gap" (inserted at the top of the slot, the paper's Exp. 1) or "outside" (beyond the entry end,
       entering the slot end-on as a person swipes).
@@ -84,23 +84,20 @@ def slot_path(scenario: Scenario, request: SwipeRequest = SwipeRequest()):
     exit end, the edge just above the floor and the stripe on the head, plus the request's aim error."""
     half = scenario.reader.body_length / 2
     sign = 1.0 if request.direction == "down" else -1.0
-    y = scenario.reader.head_wall * HEAD_SIDE_AIM + request.offset_mm[0] * 1e-3
-    z = SEATED_HEIGHT + request.offset_mm[1] * 1e-3
+    aim = np.array([0.0, scenario.reader.head_wall * HEAD_SIDE_AIM, SEATED_HEIGHT])
+    offset = np.array([0.0, request.offset_mm[0], request.offset_mm[1]]) * 1e-3
     x_start = sign * half if request.start == "in-gap" else sign * (half + scenario.card.length / 2 + 5e-3)
-    return np.array([x_start, y, z]), np.array([-sign * (half + 2e-3), y, z])
+    start = aim + [x_start, 0.0, 0.0] + (offset if request.start == "outside" else 0.0)
+    return start, aim + [-sign * (half + 2e-3), 0.0, 0.0] + offset
 
 
 def plan_swipe(station, request: SwipeRequest = SwipeRequest(), settle: float = SETTLE_TIME) -> MotionPlan:
-    """A slide in joint space: settle, lower the edge onto its aimed height (in-gap start), slide, hold."""
+    """A slide in joint space: settle at rest, slide along a straight line with minimum-jerk timing, hold."""
     start, end = slot_path(station.scenario, request)
-    points = [start, end]
-    durations = [float(np.linalg.norm(end - start) / request.speed)]
-    if request.start == "in-gap":
-        points.insert(0, start + [0.0, 0.0, max(0.0, HOVER_HEIGHT - start[2])])
-        durations.insert(0, PRESS_TIME)
-    q0 = solve_card_pose(station, card_pose_in_world(station, points[0], request.tilt_deg), WAM_HOME)
-    trajectory = polyline_trajectory(station, points, durations, settle, q0, tilt_deg=request.tilt_deg)
-    return MotionPlan(f"swipe-{request.direction}", q0, trajectory, settle + sum(durations) + 0.3)
+    duration = float(np.linalg.norm(end - start) / request.speed)
+    q0 = solve_card_pose(station, card_pose_in_world(station, start, request.tilt_deg), WAM_HOME)
+    trajectory = polyline_trajectory(station, [start, end], [duration], settle, q0, tilt_deg=request.tilt_deg)
+    return MotionPlan(f"swipe-{request.direction}", q0, trajectory, settle + duration + 0.3)
 
 
 def plan_motion(station, motion: str, duration: Optional[float] = None, speed: float = 0.3) -> MotionPlan:

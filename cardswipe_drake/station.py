@@ -70,11 +70,11 @@ class Station:
 
 
 def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initial=None,
-                  detector=None, detector_signal: str = "measured", with_reader_oracle: bool = True,
+                  detector=None, detector_signal: Optional[str] = None, with_reader_oracle: bool = True,
                   with_sequencer: bool = False, contact_visualization: bool = False) -> Station:
     """The paper's setup as a Diagram. `detector`: an optional detector.BackgroundModel; when given, a
-    ConstraintDetector watches `detector_signal` ("measured" or "residual") and stops moves it finds
-    constrained."""
+    ConstraintDetector watches `detector_signal` ("measured" or "residual"; default: the signal the model was
+    calibrated on) and stops moves it finds constrained."""
     builder = DiagramBuilder()
 
     # Plant and scene graph: 2 ms (the WAM's 500 Hz), SAP, hydroelastic with point-contact fallback.
@@ -122,7 +122,7 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     # The paper's systems.
     if detector is not None:
         from .detector import ConstraintDetector
-        signal = {"measured": torques.measured, "residual": torques.external}[detector_signal]
+        signal = {"measured": torques.measured, "residual": torques.external}[detector_signal or detector.signal]
         det = builder.AddNamedSystem("constraint_detector", ConstraintDetector(detector, period=scenario.time_step))
         builder.Connect(signal, det.GetInputPort("torque"))
         builder.Connect(det.GetOutputPort("constrained"), moves.GetInputPort("stop"))

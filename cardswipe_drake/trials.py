@@ -36,8 +36,7 @@ class PhysicsTrialRunner:
             if record:
                 from .visualization import start_meshcat
                 meshcat = start_meshcat()
-            station = build_station(self._scenario, meshcat=meshcat, detector=detector,
-                                    detector_signal=detector.signal if detector else "measured", with_sequencer=True)
+            station = build_station(self._scenario, meshcat=meshcat, detector=detector, with_sequencer=True)
             anchors = compute_anchors(station, direction)
             self._stations[key] = (station, anchors, {})
         return self._stations[key]

@@ -103,9 +103,56 @@ def bench_update(model: BackgroundModel, inside: np.ndarray, outside: np.ndarray
     }
 
 
-def bench_in_diagram(*args, **kwargs):
-    """Hook: the detector's cost inside the full station diagram (with and without it). Not written yet."""
-    raise NotImplementedError("bench_in_diagram: the in-station comparison is to be added with the station")
+def bench_in_diagram(scenario=None, repeats: int = 3, request=None) -> dict:
+    """Wall time of one slot-swipe through the full station without and with the ConstraintDetector, both in this
+    process, the runs interleaved (without, with, without, ...) so that a busy machine slows both alike; the best
+    of `repeats` each, and their ratio (with / without).
+
+    The detector watches the scenario's signal with the scenario's number of components, fitted on the
+    detector-free run's torques but with a delta so small that every torque falls in the one cell of S: it never
+    fires (whatever it sees), so both runs simulate the same physics and differ only by the detector's 500 Hz
+    update, whose cost does not depend on delta or |S| (a hash lookup). Times are run_plan's simulation wall time
+    (planning and building excluded)."""
+    from cardswipe_drake.calibration import SIGNAL_PORTS
+    from cardswipe_drake.scenario import load_scenario
+    from cardswipe_drake.simulation import SwipeRequest, make_simulator, plan_swipe, run_plan
+    from cardswipe_drake.station import build_station
+
+    if not isinstance(repeats, int) or repeats < 1:
+        raise ValueError(f"bench_in_diagram: repeats must be an integer >= 1, got {repeats!r}")
+    scenario = load_scenario() if scenario is None else scenario
+    request = SwipeRequest() if request is None else request
+    config = scenario.detector
+
+    def swipe_once(station) -> tuple:
+        plan = plan_swipe(station, request)
+        simulator = make_simulator(station, plan.q_initial)
+        summary = run_plan(station, plan, simulator=simulator)
+        return summary, station.logs(simulator.get_context())
+
+    plain = build_station(scenario)
+    _, logs = swipe_once(plain)  # also warms up the first run's one-off costs
+    model = BackgroundModel.fit(logs[SIGNAL_PORTS[config.signal]], delta=1e-9, components=config.components,
+                                signal=config.signal)
+    watched = build_station(scenario, detector=model, detector_signal=config.signal)
+    walls = {"without": [], "with": []}
+    for _ in range(repeats):
+        for name, station in (("without", plain), ("with", watched)):
+            summary, _ = swipe_once(station)
+            if name == "with" and summary["constrained"]:
+                raise RuntimeError("bench_in_diagram: the never-firing detector fired; the two runs no longer "
+                                   "simulate the same physics")
+            walls[name].append(summary["wall_time_s"])
+    without, with_detector = min(walls["without"]), min(walls["with"])
+    samples = len(logs["time"])
+    return {
+        "swipe": f"{request.direction} at {request.speed} m/s, offset {request.offset_mm} mm",
+        "signal": config.signal, "components": config.components,
+        "sim_time_s": summary["sim_time_s"], "samples": samples, "repeats": repeats,
+        "without_s": without, "with_s": with_detector, "ratio": with_detector / without,
+        "detector_us_per_sample": 1e6 * (with_detector - without) / samples,
+        "all_without_s": walls["without"], "all_with_s": walls["with"],
+    }
 
 
 def run_benchmarks(n: int, steps: int, repeats: int) -> dict:

@@ -35,6 +35,7 @@ import argparse
 import contextlib
 import cProfile
 import dataclasses as dc
+import importlib.metadata
 import importlib.util
 import io
 import json
@@ -66,16 +67,16 @@ from cardswipe_drake.card import add_card
 from cardswipe_drake.detector import BackgroundModel, ConstraintDetector
 from cardswipe_drake.monitors import ContactMonitor, DamageMonitor
 from cardswipe_drake.motion import JointMoveSource
-from cardswipe_drake.reader import CardReaderOracle, ReaderSpec, StripeSpec
+from cardswipe_drake.reader import CardReaderOracle
 from cardswipe_drake.robot import add_wam_and_hand
 from cardswipe_drake.scenario import Scenario, apply_override, load_scenario
 from cardswipe_drake.sensing import add_torque_sensing
-from cardswipe_drake.station import (_exclude_robot_card_collisions, _set_card_desired_state, build_station,
-                                     make_control_plant)
+from cardswipe_drake.station import (DAMAGE_PERIOD, _exclude_robot_card_collisions, _set_card_desired_state,
+                                     build_station, make_control_plant)
 from cardswipe_drake.workcell import add_workcell
 import cardswipe_drake.simulation as simulation
 
-CASES = ("free", "slot", "slot_cpp_extras", "slot_python")
+CASES = ("free", "slot", "slot_cpp_extras", "slot_python", "station")
 # The issue's goals: slot >= 8x real time; the Python systems add at most 30%.
 GOAL_SLOT_RTF = 8.0
 GOAL_PYTHON_SLOWDOWN = 1.30
@@ -132,14 +133,15 @@ VARIANTS = (
     Variant("controller RK3 (Simulator default)", controller="idc_rk3"),
     Variant("controller discrete PD (no state)", controller="discrete_pd",
             note="InverseDynamics + C++ gains: the diagram has no continuous state"),
-    Variant("point contact", ("contact_model=point",), note="not hydroelastic: for scale only"),
-    Variant("recommended: discrete PD + reader rigid",
-            ("reader.hydroelastic_modulus=0",), controller="discrete_pd"),
-    Variant("recommended + no board", ("reader.hydroelastic_modulus=0",), controller="discrete_pd",
-            board_collision=False),
+    Variant("approximation=lagged", ("discrete_contact_approximation=lagged",)),
+    Variant("approximation=similar", ("discrete_contact_approximation=similar",)),
+    Variant("point contact", ("contact_model=point",), note="not hydroelastic"),
+    Variant("combined: discrete PD + unsampled ports + no board", controller="discrete_pd",
+            use_sampled_output_ports=False, board_collision=False, note="the three physics-neutral changes"),
 )
 FREE_VARIANTS = ("default", "length_elements_per_side=0", "controller discrete PD (no state)",
-                 "controller RK3 (Simulator default)", "use_sampled_output_ports=false")
+                 "controller RK3 (Simulator default)", "use_sampled_output_ports=false",
+                 "combined: discrete PD + unsampled ports + no board")
 
 
 # --------------------------------------------------------------------------------------------- building
@@ -246,10 +248,21 @@ def _fan_out(builder, name, size, inputs):
     return gain.get_input_port()
 
 
+PYTHON_SYSTEMS = ("move_source", "contact_monitor", "damage_monitor", "reader", "detector")
+
+
 def build_bench_diagram(scenario: Scenario, plan, variant: Variant = DEFAULT, free: bool = False,
-                        cpp_extras: bool = False, python: bool = False, monitors: bool = False,
-                        background: Optional[BackgroundModel] = None, log_torque: bool = False) -> BenchDiagram:
-    """The station's physics with a chosen set of systems (see the module docstring)."""
+                        cpp_extras: bool = False, python: Tuple[str, ...] = (), monitors: bool = False,
+                        background: Optional[BackgroundModel] = None, log_torque: bool = False,
+                        reader_module_=reader_module) -> BenchDiagram:
+    """The station's physics with a chosen set of systems (see the module docstring). `python`: which of
+    PYTHON_SYSTEMS to add, wired as build_station wires them (the detector needs `background`; it adds the
+    torque sensing it watches). `monitors`: the contact and damage monitors, for the physics checks."""
+    unknown = set(python) - set(PYTHON_SYSTEMS)
+    if unknown:
+        raise ValueError(f"python: expected names from {PYTHON_SYSTEMS}, got {sorted(unknown)}")
+    if "detector" in python and background is None:
+        raise ValueError("python: the detector needs a background model")
     scenario = variant_scenario(scenario, variant, free)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(_plant_config(scenario, variant), builder)
@@ -272,7 +285,7 @@ def build_bench_diagram(scenario: Scenario, plan, variant: Variant = DEFAULT, fr
     builder.Connect(wam_state, estimated_in)
 
     bench = BenchDiagram(None, plant, card, workcell, robot.wam, scenario, variant, control_plant)
-    if python:
+    if "move_source" in python:
         moves = builder.AddNamedSystem("move_source", JointMoveSource(plan.q_initial, period=scenario.time_step))
         builder.Connect(wam_state, moves.GetInputPort("measured_state"))
         desired, accel = moves.GetOutputPort("desired_state"), moves.GetOutputPort("desired_acceleration")
@@ -287,26 +300,28 @@ def build_bench_diagram(scenario: Scenario, plan, variant: Variant = DEFAULT, fr
     if log_torque:
         bench.loggers["commanded_torque"] = LogVectorOutput(commanded, builder, scenario.time_step)
 
-    if cpp_extras or python:
+    if cpp_extras or "detector" in python:
         torques = add_torque_sensing(builder, control_plant, commanded, wam_state, accel,
                                      scenario.sensing.torque_noise_std, scenario.time_step)
         bench.loggers.update({name: LogVectorOutput(port, builder, scenario.time_step) for name, port in (
             ("measured_torque", torques.measured), ("expected_torque", torques.expected),
             ("external_torque_estimate", torques.external), ("wam_state", wam_state), ("desired_state", desired))})
-    if python or monitors:
+    if "contact_monitor" in python or monitors:
         bench.contact_monitor = builder.AddNamedSystem("contact_monitor", ContactMonitor(scenario.time_step))
         builder.Connect(plant.get_contact_results_output_port(), bench.contact_monitor.GetInputPort("contact_results"))
+    if "damage_monitor" in python or monitors:
         bench.damage_monitor = builder.AddNamedSystem("damage_monitor", DamageMonitor(
-            card, scenario, workcell.X_WR, plant, 0.01))
+            card, scenario, workcell.X_WR, plant, DAMAGE_PERIOD))
         builder.Connect(plant.get_state_output_port(card.instance), bench.damage_monitor.GetInputPort("card_state"))
         builder.Connect(plant.get_body_poses_output_port(), bench.damage_monitor.GetInputPort("body_poses"))
-    if python:
-        bench.oracle = builder.AddNamedSystem("card_reader", make_oracle(scenario, workcell, card))
+    if "reader" in python:
+        bench.oracle = builder.AddNamedSystem("card_reader", make_oracle(scenario, workcell, card, reader_module_))
         builder.Connect(plant.get_body_poses_output_port(), bench.oracle.GetInputPort("body_poses"))
-        if background is not None:
-            bench.detector = builder.AddNamedSystem("constraint_detector",
-                                                    ConstraintDetector(background, period=scenario.time_step))
-            builder.Connect(torques.measured, bench.detector.GetInputPort("torque"))
+    if "detector" in python:
+        bench.detector = builder.AddNamedSystem("constraint_detector",
+                                                ConstraintDetector(background, period=scenario.time_step))
+        builder.Connect(torques.measured, bench.detector.GetInputPort("torque"))
+        if bench.move_source is not None:
             builder.Connect(bench.detector.GetOutputPort("constrained"), bench.move_source.GetInputPort("stop"))
             select = builder.AddNamedSystem("move_id", MatrixGain(np.array([[1.0, 0.0, 0.0, 0.0]])))
             builder.Connect(bench.move_source.GetOutputPort("move_status"), select.get_input_port())
@@ -315,9 +330,11 @@ def build_bench_diagram(scenario: Scenario, plan, variant: Variant = DEFAULT, fr
     return bench
 
 
-def make_oracle(scenario: Scenario, workcell, card, oracle_class=CardReaderOracle):
-    stripe = StripeSpec(message=scenario.card.track_data)
-    return oracle_class(stripe, ReaderSpec.from_config(scenario.reader), workcell.X_WR, card.segments)
+def make_oracle(scenario: Scenario, workcell, card, module=reader_module):
+    """The station's reader: the card's track data, the scenario's reader, the card's segments."""
+    stripe = module.StripeSpec(message=scenario.card.track_data)
+    return module.CardReaderOracle(stripe, module.ReaderSpec.from_config(scenario.reader), workcell.X_WR,
+                                   card.segments)
 
 
 def new_simulator(bench: BenchDiagram, plan) -> Simulator:
@@ -443,11 +460,11 @@ def physics_verdict(physics: Dict, reference: Dict, eb: Optional[Dict]) -> Tuple
 
 
 # --------------------------------------------------------------------------------------------- the oracle alone
-def oracle_update_us(scenario: Scenario, plan, repeats: int, steps: int = 2000) -> Dict:
-    """Microseconds per CardReaderOracle update, the card at the head (mid-swipe) and far from it (at home):
-    (1) the Python work of one update (Observe + ReadModel.step), (2) the whole 500 Hz update in a Simulator
-    minus the same Simulator with an empty 500 Hz Python update (Drake's dispatch). Both for this tree's
-    reader.py and, if /tmp/reader_orig.py exists, the version before this work."""
+def oracle_update_us(scenario: Scenario, plan, repeats: int, reader_before=None, steps: int = 2000) -> Dict:
+    """Microseconds per CardReaderOracle update, the card at the head (mid-swipe) and far from it (the arm
+    turned away): (1) the Python work of Observe + ReadModel.step, (2) the whole 500 Hz update in a Simulator
+    fed by a C++ source of the plant's body poses, minus the same Simulator with an empty 500 Hz Python update
+    (Drake's dispatch). For this tree's reader.py and, if given, another version (`reader_before`)."""
     station = build_station(scenario)
     q_mid = plan.trajectory.value(plan.trajectory.start_time() + 0.6 * (
         plan.trajectory.end_time() - plan.trajectory.start_time())).ravel()
@@ -456,20 +473,15 @@ def oracle_update_us(scenario: Scenario, plan, repeats: int, steps: int = 2000) 
         context = station.plant.CreateDefaultContext()
         station.plant.SetPositions(context, station.wam, q)
         poses[where] = station.plant.get_body_poses_output_port().Eval(context)
-    classes = {"current": CardReaderOracle}
-    original = Path("/tmp/reader_orig.py")
-    if original.is_file():
-        spec = importlib.util.spec_from_file_location("_reader_before", original)
-        before = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = before
-        spec.loader.exec_module(before)
-        classes["before"] = before.CardReaderOracle
+    modules = {"current": reader_module}
+    if reader_before is not None:
+        modules["before"] = reader_before
     results = {}
-    for label, cls in classes.items():
-        oracle = make_oracle(station.scenario, station.workcell, station.card, cls)
+    for label, module in modules.items():
+        oracle = make_oracle(station.scenario, station.workcell, station.card, module)
         for where, body_poses in poses.items():
             obs = oracle.Observe(body_poses)
-            model = type(oracle._model_prototype)(oracle._stripe, oracle._reader)
+            model = module.ReadModel(oracle._stripe, oracle._reader)
 
             def python_work(n=steps):
                 for i in range(n):
@@ -478,7 +490,7 @@ def oracle_update_us(scenario: Scenario, plan, repeats: int, steps: int = 2000) 
 
             python_us = 1e6 * min(_wall(python_work) for _ in range(repeats)) / steps
             in_sim_us = _in_simulator_us(oracle_factory=lambda: make_oracle(station.scenario, station.workcell,
-                                                                             station.card, cls),
+                                                                             station.card, module),
                                          body_poses=body_poses, repeats=repeats, steps=steps)
             results[f"{label}/{where}"] = dict(python_us=python_us, in_simulator_us=in_sim_us,
                                                observation=dc.asdict(obs))
@@ -520,7 +532,7 @@ def _wall(function) -> float:
 # --------------------------------------------------------------------------------------------- profile
 def profile_python(scenario: Scenario, plan, background: BackgroundModel, top: int = 25) -> Dict:
     """cProfile of one slot_python run: the Python callbacks' total and per-call times."""
-    bench = build_bench_diagram(scenario, plan, python=True, background=background)
+    bench = build_bench_diagram(scenario, plan, python=PYTHON_SYSTEMS, background=background)
     profile = cProfile.Profile()
     wall = timed_run(bench, plan, profile)[0]
     stats = pstats.Stats(profile)
@@ -535,20 +547,75 @@ def profile_python(scenario: Scenario, plan, background: BackgroundModel, top: i
     return dict(wall_s=wall, steps=steps, callbacks=callbacks, text=text.getvalue())
 
 
+CALLBACKS = ((JointMoveSource, "_UpdateSample"), (ContactMonitor, "_UpdateStats"), (DamageMonitor, "_UpdateDamage"),
+             (CardReaderOracle, "_UpdateModel"), (ConstraintDetector, "_UpdateDetection"))
+
+
+@contextlib.contextmanager
+def timed_callbacks(totals: Dict[str, List[float]]):
+    """Wraps the Python systems' update callbacks (before the systems are built, which bind them) with a
+    perf_counter: totals[name] = [calls, seconds]."""
+    saved = [(cls, name, getattr(cls, name)) for cls, name in CALLBACKS]
+
+    def wrap(label, function):
+        def timed(self, *args):
+            start = time.perf_counter()
+            try:
+                return function(self, *args)
+            finally:
+                entry = totals.setdefault(label, [0, 0.0])
+                entry[0] += 1
+                entry[1] += time.perf_counter() - start
+        return timed
+
+    for cls, name, function in saved:
+        setattr(cls, name, wrap(f"{cls.__name__}.{name}", function))
+    try:
+        yield
+    finally:
+        for cls, name, function in saved:
+            setattr(cls, name, function)
+
+
+def callbacks_in_situ(scenario: Scenario, plan, background: BackgroundModel, repeats: int) -> Dict:
+    """Each Python callback's own time per call inside slot_python (no profiler), and what is left of the
+    Python systems' cost for Drake's dispatch, state copies and port conversions."""
+    totals: Dict[str, List[float]] = {}
+    with timed_callbacks(totals):
+        bench = build_bench_diagram(scenario, plan, python=PYTHON_SYSTEMS, background=background)
+        best = None
+        for _ in range(repeats):
+            totals.clear()
+            cpu = timed_run(bench, plan)[1]
+            if best is None or cpu < best[0]:
+                best = (cpu, {k: list(v) for k, v in totals.items()})
+    steps = int(round(plan.duration / scenario.time_step))
+    cpu, calls = best
+    out = {name: dict(calls=n, us_per_call=1e6 * t / n, us_per_step=1e6 * t / steps) for name, (n, t) in calls.items()}
+    return dict(callbacks=out, step_us=1e6 * cpu / steps,
+                callbacks_us_per_step=sum(v["us_per_step"] for v in out.values()))
+
+
 # --------------------------------------------------------------------------------------------- main
 def machine() -> Dict:
-    cpu = "unknown"
+    """Platform, CPU (from /proc/cpuinfo's first processor), core count, load, Drake version."""
+    info = {}
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
+        for line in Path("/proc/cpuinfo").read_text().split("\n\n")[0].splitlines():
+            key, _, value = line.partition(":")
+            info[key.strip()] = value.strip()
     except OSError:
         pass
+    cpu = info.get("model name", platform.processor() or "unknown")
+    details = ", ".join(f"{k} {info[k]}" for k in ("cpu family", "model", "stepping", "cpu MHz") if k in info)
+    virtual = "hypervisor" in info.get("flags", "").split()
     load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
-    import pydrake
-    return dict(platform=platform.platform(), python=platform.python_version(), cpu=cpu, cores=os.cpu_count(),
-                load_average=list(load), drake=getattr(pydrake, "__version__", "unknown"))
+    try:
+        drake = importlib.metadata.version("drake")
+    except importlib.metadata.PackageNotFoundError:
+        drake = "unknown"
+    return dict(platform=platform.platform(), python=platform.python_version(), cpu=cpu, cpu_details=details,
+                virtual_machine=virtual, cores=os.cpu_count(), load_average=[round(v, 2) for v in load], drake=drake)
 
 
 def fit_background(scenario: Scenario, plan) -> BackgroundModel:
@@ -562,20 +629,60 @@ def fit_background(scenario: Scenario, plan) -> BackgroundModel:
                                scenario_name="bench_sim free", signal="measured")
 
 
-def run_cases(scenario, plan, background, repeats) -> Dict:
+def load_reader_module(path: Optional[Path]):
+    """Another version of reader.py (e.g. `git show REV:cardswipe_drake/reader.py > F`) as a module, or None."""
+    if path is None:
+        return None
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"--reader-before {path}: no such file")
+    spec = importlib.util.spec_from_file_location("_reader_before", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def station_bench(scenario: Scenario, background: BackgroundModel) -> BenchDiagram:
+    """The real build_station (with the detector), wrapped so that timed_run starts it like make_simulator."""
+    station = build_station(scenario, detector=background)
+    bench = BenchDiagram(station.diagram, station.plant, station.card, station.workcell, station.wam, scenario,
+                         DEFAULT, station.control_plant, move_source=station.systems["move_source"])
+    bench.oracle, bench.detector = station.systems.get("reader"), station.systems.get("detector")
+    return bench
+
+
+def case_builds(background, breakdown: bool, reader_before=None) -> Dict[str, Dict]:
     builds = {"free": dict(free=True), "slot": {}, "slot_cpp_extras": dict(cpp_extras=True),
-              "slot_python": dict(python=True, background=background)}
-    benches = {name: build_bench_diagram(scenario, plan, **builds[name]) for name in CASES}
+              "slot_python": dict(python=PYTHON_SYSTEMS, background=background)}
+    if breakdown:
+        for name in PYTHON_SYSTEMS:
+            base = "slot_cpp_extras" if name == "detector" else "slot"
+            builds[f"{base} + {name}"] = dict(python=(name,), background=background, cpp_extras=base != "slot")
+        original = reader_before
+        if original is not None:
+            builds["slot_python, reader.py before"] = dict(python=PYTHON_SYSTEMS, background=background,
+                                                           reader_module_=original)
+            builds["slot + reader, reader.py before"] = dict(python=("reader",), reader_module_=original)
+        builds["slot_python, use_sampled_output_ports=false"] = dict(
+            python=PYTHON_SYSTEMS, background=background, variant=Variant("unsampled", use_sampled_output_ports=False))
+    return builds
+
+
+def run_cases(scenario, plan, background, repeats, breakdown: bool = False, reader_before=None) -> Dict:
+    builds = case_builds(background, breakdown, reader_before)
+    benches = {name: build_bench_diagram(scenario, plan, **kwargs) for name, kwargs in builds.items()}
+    benches["station"] = station_bench(scenario, background)
     cases = measure_interleaved(benches, plan, repeats)
-    bench = benches["slot_python"]
-    simulator = timed_run(bench, plan)[2]
-    context = simulator.get_context()
-    cases["slot_python"]["reader_read"] = bool(bench.oracle.GetStatus(bench.oracle.GetMyContextFromRoot(context)).read)
-    cases["slot_python"]["detector_fired"] = bool(bench.detector.GetOutputPort("constrained").Eval(
-        bench.detector.GetMyContextFromRoot(context))[0])
+    for name in ("slot_python", "station"):
+        bench = benches[name]
+        simulator = timed_run(bench, plan)[2]
+        context = simulator.get_context()
+        cases[name]["reader_read"] = bool(bench.oracle.GetStatus(bench.oracle.GetMyContextFromRoot(context)).read)
+        cases[name]["detector_fired"] = bool(bench.detector.GetOutputPort("constrained").Eval(
+            bench.detector.GetMyContextFromRoot(context))[0])
     for name, case in cases.items():
-        print(f"  {name:16s} CPU RTF best {case['best_rtf']:6.2f}x median {case['median_rtf']:6.2f}x "
-              f"({case['us_per_step']:5.0f} us/step)   wall RTF median {case['median_wall_rtf']:6.2f}x", flush=True)
+        _progress(f"  {name:46s} RTF best {case['best_rtf']:6.2f}x median {case['median_rtf']:6.2f}x "
+                  f"({case['us_per_step']:5.0f} us/step)   wall RTF median {case['median_wall_rtf']:6.2f}x")
     return cases
 
 
@@ -588,7 +695,7 @@ def run_variants(scenario, plan, repeats, check_physics=True) -> List[Dict]:
             try:
                 benches[(variant.name, case)] = build_bench_diagram(scenario, plan, variant, free=free)
             except Exception as e:
-                print(f"  {variant.name} {case}: cannot build: {e}")
+                _progress(f"  {variant.name} {case}: cannot build: {e}")
     timings = measure_interleaved(benches, plan, repeats)
     rows = []
     reference = None
@@ -615,18 +722,24 @@ def run_variants(scenario, plan, repeats, check_physics=True) -> List[Dict]:
                 row["physics_ok"], row["physics_verdict"] = False, row["physics"]["error"]
         slot = row.get("slot", {})
         free = row.get("free", {})
-        print(f"  {variant.name:42s} slot {slot.get('median_rtf', math.nan):6.2f}x (x{slot.get('ratio_vs_default', math.nan):.2f})"
+        _progress(f"  {variant.name:42s} slot {slot.get('median_rtf', math.nan):6.2f}x (x{slot.get('ratio_vs_default', math.nan):.2f})"
               + (f"  free {free.get('median_rtf', math.nan):6.2f}x (x{free.get('ratio_vs_default', math.nan):.2f})"
                  if free else "")
               + (f"  F {row['physics'].get('peak_force_n', math.nan):5.2f} N  {row.get('physics_verdict', '')}"
-                 if check_physics else ""), flush=True)
+                 if check_physics else ""))
         rows.append(row)
     return rows
 
 
+def _progress(text: str) -> None:
+    """Progress goes to stderr, so that --json leaves stdout to the JSON."""
+    print(text, file=sys.stderr, flush=True)
+
+
 def print_table(result: Dict) -> None:
     m = result["machine"]
-    print(f"\nmachine: {m['cpu']}, {m['cores']} cores, {m['platform']}, load {m['load_average']}")
+    print(f"\nmachine: {m['cpu']} ({m['cpu_details']}{', virtual machine' if m['virtual_machine'] else ''}), "
+          f"{m['cores']} cores, {m['platform']}, Drake {m['drake']}, load average {m['load_average']}")
     print(f"trajectory: slot-swipe, {result['sim_time_s']:.3f} s simulated, {result['repeats']} repeats, round-robin")
     print("RTF = simulated s / CPU s of the simulating thread (one core); wall RTF = simulated s / wall s\n")
     print("| case | best RTF | median RTF | us/step | median wall RTF | median RTF vs slot |")
@@ -650,6 +763,10 @@ def main(argv=None) -> int:
     parser.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     parser.add_argument("--out", type=Path, help="write the results as JSON to this file")
     parser.add_argument("--set", action="append", default=[], help="scenario override (repeatable)")
+    parser.add_argument("--breakdown", action="store_true",
+                        help="also time slot + each Python system alone (and with --reader-before, the old reader)")
+    parser.add_argument("--reader-before", type=Path,
+                        help="another reader.py to compare the oracle with, e.g. from git show REV:cardswipe_drake/reader.py")
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats: expected an integer >= 1")
@@ -658,8 +775,9 @@ def main(argv=None) -> int:
     plan = simulation.plan_motion(build_station(scenario), "slot-swipe")
     background = fit_background(scenario, plan)
     result = dict(machine=machine(), sim_time_s=plan.duration, repeats=args.repeats, scenario_overrides=args.set)
-    print("cases:", flush=True)
-    result["cases"] = run_cases(scenario, plan, background, args.repeats)
+    _progress("cases:")
+    reader_before = load_reader_module(args.reader_before)
+    result["cases"] = run_cases(scenario, plan, background, args.repeats, args.breakdown, reader_before)
     c = result["cases"]
     result["ratios"] = dict(slot_over_free=c["slot"]["median_rtf"] / c["free"]["median_rtf"],
                             python_slowdown=c["slot"]["median_rtf"] / c["slot_python"]["median_rtf"],
@@ -668,17 +786,24 @@ def main(argv=None) -> int:
                             goal_python_met=c["slot"]["median_rtf"] / c["slot_python"]["median_rtf"]
                             <= GOAL_PYTHON_SLOWDOWN)
     if args.variants:
-        print("variants (median RTF, ratio vs default in this run):", flush=True)
+        _progress("variants (median RTF, ratio vs default in this run):")
         result["variants"] = run_variants(scenario, plan, args.repeats, check_physics=not args.no_physics)
     if args.profile:
         result["profile"] = profile_python(scenario, plan, background)
-        result["oracle_us"] = oracle_update_us(scenario, plan, args.repeats)
+        result["oracle_us"] = oracle_update_us(scenario, plan, args.repeats, reader_before)
+        result["callbacks_in_situ"] = callbacks_in_situ(scenario, plan, background, args.repeats)
     if not args.json:
         print_table(result)
         if args.profile:
             print("\nPython callbacks in slot_python (cProfile, us per call):")
             for name, cb in sorted(result["profile"]["callbacks"].items(), key=lambda kv: -kv[1]["total_s"]):
                 print(f"  {name:45s} {cb['calls']:6d} calls  {cb['us_per_call']:7.1f} us")
+            situ = result["callbacks_in_situ"]
+            print(f"\nPython callbacks inside slot_python, own time (perf_counter; step {situ['step_us']:.0f} us, "
+                  f"callbacks {situ['callbacks_us_per_step']:.0f} us of it):")
+            for name, cb in situ["callbacks"].items():
+                print(f"  {name:45s} {cb['calls']:6d} calls  {cb['us_per_call']:7.1f} us/call  "
+                      f"{cb['us_per_step']:6.1f} us/step")
             print("\nCardReaderOracle per update (us):")
             for key, v in result["oracle_us"].items():
                 print(f"  {key:18s} python {v['python_us']:6.1f}   in simulator (minus empty update) "

@@ -55,7 +55,7 @@ def test_a_card_held_the_wrong_way_round_does_not_read():
 
 
 def test_a_slide_aimed_into_a_wall_without_the_detector_is_flagged_by_the_damage_monitor():
-    result = _swipe(offset_mm=(8.0, 0.0))
+    result = _swipe(offset_mm=(15.0, 0.0))  # the slide starts seated and ends 15 mm across the gap
     assert not result["read"]
     assert result["damaged"], result["max_bend_deg"]
     assert max(result["max_bend_deg"].values()) > 10.0 or result["card_left_gap"]

@@ -1,0 +1,204 @@
+"""Detection on the real simulated robot (issue 3, section 6): the station's plant, hydroelastic contact, the
+controller and the torque sensing, with the scenario's default detector (signal, delta, components).
+
+The background model is calibrated once per module the paper's way (calibration.calibrate: mid-air moves of the
+sequencer's own kinds, the reader removed), with n = 8000 instead of the paper's 37790 to keep the file fast. The
+wall is driven into with the sequencer's kind of slide: ONE minimum-jerk joint-space move from an insert pose
+(the card's edge in the gap at the entry end) to a slide pose beyond the exit end, 15 mm across the gap. Without
+a detector the slot holds the edge while the hand drifts sideways and the card is forced out of the gap (the
+paper's Fig. 7, the "neither" condition).
+
+"Flagged" tests classify the 500 Hz logs of a detector-free run with BackgroundModel.classify (what the detector
+decides, sample for sample, until its stop acts: checked by the probe test); "in the diagram" tests wire the
+detector into the station, where a firing stops the move.
+
+The torque holds sample half a period after the 2 ms events (sensing._sampled): at the events themselves the
+plant has stepped and the move source has not, and the held torque was one nobody commands (the residual's
+free-space cloud grew from +-0.2 to +-6.9 N m on J2). The residual test below guards that.
+
+Measured margins with consistent sampling (scripts/compare_detectors.py, 9 calibrations of
+2000-37790 samples at delta 0.75): held-out false positives 0.000% of samples (bound 1%); the 15 mm slides flagged
+12-18 ms after the first contact (bound 20 ms: one to four 2 ms samples, thin, but the bound is the issue's); the
+slow press 16-50 ms at a bend <= 1.5 deg. A 25% less sensitive delta (0.6) misses 20 ms on some calibrations.
+"""
+
+import numpy as np
+import pytest
+
+from cardswipe_drake.calibration import PAUSE, SIGNAL_PORTS, calibrate, calibration_moves, mid_air, record_free_space
+from cardswipe_drake.detector import BackgroundModel
+from cardswipe_drake.poses import card_pose_in_world, solve_card_pose
+from cardswipe_drake.robot import WAM_HOME
+from cardswipe_drake.scenario import load_scenario
+from cardswipe_drake.simulation import (SETTLE_TIME, SwipeRequest, advance, make_simulator,
+                                        plan_motion, run_plan, slot_path, summarize)
+from cardswipe_drake.station import build_station
+from cardswipe_drake.swipe import swipe
+
+CALIBRATION_SAMPLES = 8000  # 16 s of mid-air moves (the paper: 37790)
+HELD_OUT_SAMPLES = 4000
+HELD_OUT_SEED = 1  # the calibration uses the scenario's seed, 0
+LATENCY_BOUND_MS = 20.0  # issue 3, section 6
+# A first flag more than this before the 0.5 N "first contact" is not a detection of the wall: the seated card
+# rests on the head with 0.02-0.05 N before the slide, and a wall's force passes 0.1 N a few ms before 0.5 N.
+EARLIEST_MS = -10.0
+ACROSS_MM = 15.0
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario()
+
+
+@pytest.fixture(scope="module")
+def calibration(scenario):
+    d = scenario.detector
+    return calibrate(scenario, samples=CALIBRATION_SAMPLES, signal=d.signal, components=d.components, progress=False)
+
+
+@pytest.fixture(scope="module")
+def model(calibration):
+    return calibration[0]
+
+
+INSERT_HOVER = 1.0e-3  # m: the slide starts from the card's edge 1 mm above the floor, at the entry end
+
+
+def _slide_into_wall(scenario, model=None, direction: str = "down", across_mm: float = ACROSS_MM):
+    """The sequencer's slide move aimed `across_mm` across the gap: (run summary, 500 Hz logs)."""
+    station = build_station(scenario, detector=model, detector_signal=model.signal if model else "measured",
+                            with_reader_oracle=False)
+    start, end = slot_path(scenario, SwipeRequest(direction=direction))
+    insert = start + [0.0, 0.0, INSERT_HOVER - start[2]]
+    q_insert = solve_card_pose(station, card_pose_in_world(station, insert), WAM_HOME)
+    q_slide = solve_card_pose(station, card_pose_in_world(station, end + [0.0, across_mm * 1e-3, 0.0]), q_insert)
+    simulator = make_simulator(station, q_insert)
+    context = simulator.get_mutable_context()
+    advance(simulator, SETTLE_TIME, station)
+    moves = station.systems["move_source"]
+    duration = scenario.sequencer.move_duration.slide
+    moves.SetMove(moves.GetMyMutableContextFromRoot(context), q_slide, duration)
+    end_time = SETTLE_TIME + duration + 0.3
+    advance(simulator, end_time, station)
+    return summarize(station, context, end_time, wall_time=0.0), station.logs(context)
+
+
+def _offline_latency_ms(model, summary, logs) -> float:
+    """First sample the model flags in a detector-free run, in ms after the first contact (0.5 N)."""
+    flagged = model.classify(logs[SIGNAL_PORTS[model.signal]])
+    assert flagged.any(), "the detector never flags the wall"
+    assert summary["first_contact_time_s"] is not None
+    return 1e3 * (logs["time"][np.argmax(flagged)] - summary["first_contact_time_s"])
+
+
+@pytest.fixture(scope="module")
+def slide_without_detector(scenario):
+    return _slide_into_wall(scenario)
+
+
+def test_held_out_free_space_moves_give_under_one_percent_false_positives(scenario, calibration):
+    model, run = calibration
+    held_out = record_free_space(scenario, HELD_OUT_SAMPLES, model.signal, progress=False, seed=HELD_OUT_SEED)
+    assert not np.allclose(held_out.torques[:500], run.torques[:500]), "held-out data must be other moves"
+    rate = float(np.mean(model.classify(held_out.torques)))
+    assert rate < 0.01, f"{100 * rate:.2f}% of held-out free-space samples classified constrained"
+
+
+def test_without_the_detector_a_slide_aimed_into_a_wall_forces_the_card_out_of_the_gap(
+        scenario, slide_without_detector):
+    summary, _ = slide_without_detector
+    assert summary["first_contact_time_s"] is not None
+    assert summary["card_left_gap"], summary["max_bend_deg"]
+    assert max(summary["max_bend_deg"].values()) > scenario.damage.forced_out_bend_deg
+
+
+def test_a_card_driven_into_a_slot_wall_is_flagged_within_20_ms_of_first_contact(model, slide_without_detector):
+    latency = _offline_latency_ms(model, *slide_without_detector)
+    assert EARLIEST_MS <= latency <= LATENCY_BOUND_MS, f"{latency:.0f} ms"
+
+
+def test_a_bottom_up_slide_into_the_other_wall_is_flagged_in_time_too(scenario, model):
+    summary, logs = _slide_into_wall(scenario, direction="up", across_mm=-ACROSS_MM)
+    assert summary["card_left_gap"], "this slide must force the card out when nothing stops it"
+    latency = _offline_latency_ms(model, summary, logs)
+    assert EARLIEST_MS <= latency <= LATENCY_BOUND_MS, f"{latency:.0f} ms"
+
+
+def test_in_the_diagram_a_slow_press_into_the_head_wall_stops_before_the_card_bends_2_degrees(scenario, model):
+    # press-wall: the card seated, the hand driven 8 mm across in 1 s. Its force creeps from 0.5 N to 0.77 N in
+    # the first 20 ms (1 N at 40 ms), so the latency from first contact measures the threshold more than the
+    # reaction (16-50 ms offline with consistent sampling, 48 ms in the diagram today at n = 8000); the bend at the
+    # stop is what protects the card (<= 1.5 deg measured; the same press bends it 16.7 deg unstopped). At 8 mm/s
+    # the sampling error is small, so this holds today.
+    station = build_station(scenario, detector=model, detector_signal=model.signal, with_reader_oracle=False)
+    summary = run_plan(station, plan_motion(station, "press-wall"))
+    assert summary["constrained"] and summary["move_stopped"]
+    assert 0.0 <= summary["detection_latency_ms"] <= 60.0, summary["detection_latency_ms"]
+    assert max(summary["max_bend_deg"].values()) < 2.0, summary["max_bend_deg"]
+
+
+@pytest.fixture(scope="module")
+def free_space_moves_with_probe(scenario):
+    """Three calibration-kind moves in mid-air with a detector that never fires (one huge cell, P = I, so its
+    pca_coordinates are the torque it sampled): (station, the detector's samples, the 500 Hz logs)."""
+    signal = scenario.detector.signal
+    probe = BackgroundModel(mean=np.zeros(7), components=np.eye(7), cells=[(0,) * 7], delta=1e-9, signal=signal)
+    station = build_station(mid_air(scenario), detector=probe, detector_signal=signal, with_reader_oracle=False)
+    moves = calibration_moves(station, np.random.default_rng(HELD_OUT_SEED), count=3)
+    simulator = make_simulator(station, moves[0][0])
+    context = simulator.get_mutable_context()
+    source = station.systems["move_source"]
+    detector = station.systems["detector"]
+    seen, step, k = [], scenario.time_step, 0
+    for destination, duration in moves[1:]:
+        source.SetMove(source.GetMyMutableContextFromRoot(context), destination, duration)
+        end = context.get_time() + duration + PAUSE
+        while context.get_time() < end - 1e-9:
+            k += 1
+            simulator.AdvanceTo(k * step)
+            seen.append(detector.GetOutputPort("pca_coordinates").Eval(detector.GetMyContextFromRoot(context)))
+    return station, np.array(seen), station.logs(context)
+
+
+def test_in_the_diagram_the_detector_classifies_exactly_the_logged_samples(scenario, free_space_moves_with_probe):
+    # The premise of calibrating (and of judging detectors) on logs. The detector's state after AdvanceTo(t_k)
+    # holds the sample it classified at t_k, which the loggers recorded at t_k.
+    _, seen, logs = free_space_moves_with_probe
+    logged = logs[SIGNAL_PORTS[scenario.detector.signal]][:len(seen)]
+    for shift in (0, 1):  # whichever alignment the station's event order gives, one must match exactly
+        if np.array_equal(seen[shift:], logged[:len(logged) - shift]):
+            return
+    error = min(np.abs(seen[s:] - logged[:len(logged) - s]).max() for s in (0, 1))
+    pytest.fail(f"the detector saw up to {error:.3f} N m off the logged torque")
+
+
+def test_the_reported_residual_is_the_torque_the_controller_added_to_the_model(scenario, free_space_moves_with_probe):
+    # In free space the residual (measured - expected) is what the controller adds to the inverse dynamics of the
+    # plan: M(q) (kp (q_d - q) + kd (v_d - v)) at the same sample, plus the 0.02 N m sensor noise (and the flexible
+    # card's small reaction). 0.15 N m is 7 noise sigmas; the paired sample stays within 0.09 N m.
+    station, _, logs = free_space_moves_with_probe
+    plant = station.control_plant
+    context = plant.CreateDefaultContext()
+    kp, kd = np.array(scenario.controller.kp), np.array(scenario.controller.kd)
+    q, v = logs["wam_state"][:, :7], logs["wam_state"][:, 7:]
+    q_d, v_d = logs["desired_state"][:, :7], logs["desired_state"][:, 7:]
+    feedback = []
+    for k in range(1, len(q)):  # the first sample: the holds are not filled yet
+        plant.SetPositions(context, q[k])
+        feedback.append(plant.CalcMassMatrix(context) @ (kp * (q_d[k] - q[k]) + kd * (v_d[k] - v[k])))
+    error = np.abs(logs["external_torque_estimate"][1:] - np.array(feedback)).max(axis=0)
+    assert error.max() < 0.15, f"residual minus the controller's feedback torque, max per joint: {error.round(2)}"
+
+
+def test_in_the_diagram_a_slide_aimed_into_a_wall_is_stopped_in_time_before_the_card_is_forced_out(
+        scenario, model):
+    summary, _ = _slide_into_wall(scenario, model)
+    assert summary["constrained"] and summary["move_stopped"]
+    assert EARLIEST_MS <= summary["detection_latency_ms"] <= LATENCY_BOUND_MS, summary["detection_latency_ms"]
+    assert not summary["card_left_gap"]
+    assert max(summary["max_bend_deg"].values()) < scenario.damage.forced_out_bend_deg, summary["max_bend_deg"]
+
+
+def test_in_the_diagram_a_well_aimed_swipe_reads_and_is_not_stopped(scenario, model):
+    summary = swipe(build_station(scenario, detector=model, detector_signal=model.signal), SwipeRequest())
+    assert summary["read"] and not summary["constrained"]
