@@ -130,9 +130,10 @@ class MoveDurations:
 class SequencerConfig:
     move_duration: MoveDurations = dc.field(default_factory=MoveDurations)
     candidates: int = 1000  # destinations scored per decision (the paper: 1000; k = 3, learner.N_NEIGHBORS)
-    # Bound on phase moves per sequence (returns not counted), so no condition can loop forever; 20 leaves
-    # room for rule (2)'s ten failures in a row plus a full start-insert-slide chain.
-    max_moves: int = 20
+    # Bound on phase moves per sequence (returns not counted), so no condition can loop forever; 12 leaves
+    # room for rule (2)'s ten failures in a row plus another attempt. Each constrained attempt costs about a
+    # second of simulation (the move, the stop, the settle, the return), so the bound sets the run time.
+    max_moves: int = 12
     consecutive_next_failures: int = 10  # rule (2): the next phase constrained this many times in a row
 
 
