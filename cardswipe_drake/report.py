@@ -57,6 +57,15 @@ class ReportInputError(ValueError):
     """An argument to a report function is malformed."""
 
 
+def _save(figure, out_path) -> Path:
+    figure.tight_layout()
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(out_path, dpi=120)
+    plt.close(figure)
+    return out_path
+
+
 def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     """Wilson score interval for k successes in n trials (z = 1.96 -> about 95 %)."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
@@ -194,12 +203,7 @@ def _plot_experiment(experiment: str, results: Mapping, out_path) -> Path:
     axes.set_ylabel("successful card reads (fraction of sequences)")
     axes.set_title(EXPERIMENT_TITLES[experiment] + "\nerror bars: Wilson 95 % interval")
     axes.legend(loc="upper center", ncol=2, frameon=False)
-    figure.tight_layout()
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(out_path, dpi=120)
-    plt.close(figure)
-    return out_path
+    return _save(figure, out_path)
 
 
 def plot_exp1(results: Mapping, out_path) -> Path:
@@ -253,12 +257,7 @@ def plot_learning_curves(source: Union[TrialStore, Mapping[str, Sequence[bool]]]
         axes.grid(alpha=0.3)
     moving_axes.set_ylabel("success rate")
     cumulative_axes.legend(fontsize=7, loc="lower right")
-    figure.tight_layout()
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(out_path, dpi=120)
-    plt.close(figure)
-    return out_path
+    return _save(figure, out_path)
 
 
 # --- report --------------------------------------------------------------------------------------

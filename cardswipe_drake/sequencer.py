@@ -159,25 +159,20 @@ def run_sequence(station, planner: SequencePlanner, q_start, time_limit: Optiona
     q = station.scenario.sequencer
     longest = max(dc.astuple(q.move_duration))
     time_limit = time_limit or 3 * q.max_moves * (longest + SETTLE + 2 * SEQUENCER_PERIOD)
-    if station.meshcat is not None and record_html:
-        station.meshcat.StartRecording(frames_per_second=30.0)
-    wall = time.perf_counter()
+    from .visualization import meshcat_recording
     state_port = sequencer.GetOutputPort("sequence_state")
     sequencer_context = sequencer.GetMyContextFromRoot(context)
     timed_out = False
-    while state_port.Eval(sequencer_context)[0] < 0.5:
-        if context.get_time() >= time_limit:
-            timed_out = True
-            break
-        simulator.AdvanceTo(context.get_time() + 0.1)
-        if not np.all(np.isfinite(station.plant.GetPositionsAndVelocities(station.plant_context(context)))):
-            raise RuntimeError(f"the simulation diverged at t = {context.get_time():.3f} s")
-    wall = time.perf_counter() - wall
-    if station.meshcat is not None and record_html:
-        station.meshcat.StopRecording()
-        station.meshcat.PublishRecording()
-        with open(record_html, "w") as f:
-            f.write(station.meshcat.StaticHtml())
+    with meshcat_recording(station.meshcat, record_html, frames_per_second=30.0):
+        wall = time.perf_counter()
+        while state_port.Eval(sequencer_context)[0] < 0.5:
+            if context.get_time() >= time_limit:
+                timed_out = True
+                break
+            simulator.AdvanceTo(context.get_time() + 0.1)
+            if not np.all(np.isfinite(station.plant.GetPositionsAndVelocities(station.plant_context(context)))):
+                raise RuntimeError(f"the simulation diverged at t = {context.get_time():.3f} s")
+        wall = time.perf_counter() - wall
     oracle = station.systems["reader"]
     oracle_context = oracle.GetMyMutableContextFromRoot(context)
     oracle.Finish(oracle_context)

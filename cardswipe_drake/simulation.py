@@ -145,16 +145,11 @@ def run_plan(station, plan: MotionPlan, progress: bool = False, record_html: Opt
     moves = station.systems["move_source"]
     if plan.trajectory is not None:
         moves.SetTrajectory(moves.GetMyMutableContextFromRoot(context), plan.trajectory)
-    if station.meshcat is not None and record_html:
-        station.meshcat.StartRecording(frames_per_second=50.0)
-    wall_start = time.perf_counter()
-    advance(simulator, context.get_time() + plan.duration, station, progress=progress, label=plan.name)
-    wall = time.perf_counter() - wall_start
-    if station.meshcat is not None and record_html:
-        station.meshcat.StopRecording()
-        station.meshcat.PublishRecording()
-        with open(record_html, "w") as f:
-            f.write(station.meshcat.StaticHtml())
+    from .visualization import meshcat_recording
+    with meshcat_recording(station.meshcat, record_html):
+        wall_start = time.perf_counter()
+        advance(simulator, context.get_time() + plan.duration, station, progress=progress, label=plan.name)
+        wall = time.perf_counter() - wall_start
     return summarize(station, context, plan.duration, wall)
 
 

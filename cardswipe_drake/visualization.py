@@ -1,5 +1,6 @@
 """Meshcat (Drake's own, bound to localhost), diagram pictures, and the hand-posing view."""
 
+import contextlib
 import shutil
 import subprocess
 import time
@@ -12,6 +13,22 @@ from pydrake.geometry import Meshcat, MeshcatParams
 def start_meshcat(port=None) -> Meshcat:
     """Drake's Meshcat server, listening on localhost only."""
     return Meshcat(MeshcatParams(host="localhost", port=port))
+
+
+@contextlib.contextmanager
+def meshcat_recording(meshcat, html_path, frames_per_second: float = 50.0):
+    """Records what Meshcat shows inside the `with` block and writes it as a self-contained HTML replay to
+    html_path (nothing happens when either is None)."""
+    if meshcat is None or not html_path:
+        yield
+        return
+    meshcat.StartRecording(frames_per_second=frames_per_second)
+    try:
+        yield
+    finally:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        Path(html_path).write_text(meshcat.StaticHtml())
 
 
 def write_diagram(diagram, out: str, max_depth: int = 1) -> str:
