@@ -114,7 +114,7 @@ def _torques_path(model_path: str) -> Path:
 
 def cmd_plot(args) -> int:
     from .detector import BackgroundModel
-    from .plots import plot_calibration
+    from .plots import plot_calibration, plot_detection
     model = BackgroundModel.load(args.model)
     torques_file = _torques_path(args.model)
     if not torques_file.exists():
@@ -127,6 +127,12 @@ def cmd_plot(args) -> int:
     event = _detection_event(model, args) if args.detection else None
     for path in plot_calibration(model, T, times, args.out, detection=event):
         print(path)
+    if args.detection:
+        if event is None:
+            print("cardswipe plot: the model found no constrained sample in a press-wall run: no Fig. 4(b)",
+                  file=sys.stderr)
+            return 1
+        print(plot_detection(model, T, event, Path(args.out) / "fig4b_detection.png"))
     return 0
 
 
