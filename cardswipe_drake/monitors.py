@@ -77,8 +77,10 @@ class DamageMonitor(LeafSystem):
         self._max_bend = np.radians(scenario.damage.max_bend_deg)
         self._forced_out_bend = np.radians(scenario.damage.forced_out_bend_deg)
         # Which entries of q_card belong to each bend chain (position start indices, within the instance).
-        index = {j: plant.GetJointByName(j, card.instance).position_start() - _instance_q_start(plant, card)
-                 for j in card.height_hinges + card.length_hinges["left"] + card.length_hinges["right"]}
+        # The card instance's positions are contiguous in the plant; index them from the first.
+        hinges = card.height_hinges + card.length_hinges["left"] + card.length_hinges["right"]
+        starts = {j: plant.GetJointByName(j, card.instance).position_start() for j in hinges}
+        index = {j: start - min(starts.values()) for j, start in starts.items()}
         self._height_idx = [index[j] for j in card.height_hinges]
         # One chain from the card's left end to its right end (left hinges reversed, their angles negated).
         self._length_idx = [index[j] for j in reversed(card.length_hinges["left"])] + \
@@ -144,8 +146,3 @@ class DamageMonitor(LeafSystem):
         X_RB = self._X_RW @ X_WB
         return X_RB.rotation().matrix() @ pts + X_RB.translation().reshape(3, 1)
 
-
-def _instance_q_start(plant, card: CardModel) -> int:
-    joints = [plant.GetJointByName(j, card.instance) for j in card.height_hinges]
-    return min(plant.GetJointByName(j, card.instance).position_start()
-               for j in card.height_hinges + card.length_hinges["left"] + card.length_hinges["right"]) if joints else 0

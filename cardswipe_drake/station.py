@@ -26,7 +26,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, Multibody
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Saturation
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain, Saturation
 
 from .card import CardModel, X_GripCard, add_card, card_mass
 from .monitors import ContactMonitor, DamageMonitor
@@ -126,7 +126,10 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         det = builder.AddNamedSystem("constraint_detector", ConstraintDetector(detector, period=scenario.time_step))
         builder.Connect(signal, det.GetInputPort("torque"))
         builder.Connect(det.GetOutputPort("constrained"), moves.GetInputPort("stop"))
-        builder.Connect(moves.GetOutputPort("move_status"), _move_index(builder))
+        # The latch clears at every new move: the detector watches the move id (move_status[0]).
+        move_id = builder.AddNamedSystem("move_id", MatrixGain(np.array([[1.0, 0.0, 0.0, 0.0]])))
+        builder.Connect(moves.GetOutputPort("move_status"), move_id.get_input_port())
+        builder.Connect(move_id.get_output_port(), det.GetInputPort("move_index"))
         systems["detector"] = det
     if with_reader_oracle:
         from .reader import CardReaderOracle, ReaderSpec, StripeSpec
@@ -233,11 +236,3 @@ def _set_card_desired_state(builder, plant, card: CardModel):
     zero = builder.AddNamedSystem("card_no_actuation", ConstantVectorSource(np.zeros(n)))
     builder.Connect(zero.get_output_port(), plant.get_actuation_input_port(card.instance))
 
-
-def _move_index(builder):
-    """The detector's latch clears at every new move: feed it the move id from move_status."""
-    from pydrake.systems.primitives import MatrixGain
-    det = next(s for s in builder.GetSystems() if s.get_name() == "constraint_detector")
-    select = builder.AddNamedSystem("move_id", MatrixGain(np.array([[1.0, 0.0, 0.0, 0.0]])))
-    builder.Connect(select.get_output_port(), det.GetInputPort("move_index"))
-    return select.get_input_port()
