@@ -47,7 +47,7 @@ def write_diagram(diagram, out: str, max_depth: int = 1) -> str:
     return str(out_path)
 
 
-def view_with_sliders(scenario, print_period: float = 0.5) -> None:
+def view_with_sliders(scenario, poll_period: float = 0.05) -> None:
     """The scene in Meshcat with JointSliders for the WAM, printing the card's bottom-edge midpoint in the
     reader frame as the arm is posed (the paper's experimenter backdrove the arm to place the card)."""
     from pydrake.multibody.meshcat import JointSliders
@@ -76,17 +76,17 @@ def view_with_sliders(scenario, print_period: float = 0.5) -> None:
     plant_context = plant.GetMyMutableContextFromRoot(context)
     edge = plant.GetBodyByName("card_top", card.instance).body_frame()
     print(f"Meshcat: {meshcat.web_url()}  (Ctrl-C to stop)")
-    last = 0.0
+    last_printed = None
     try:
         while True:
             q = sliders.get_output_port().Eval(sliders.GetMyContextFromRoot(context))
             plant.SetPositions(plant_context, q)
             diagram.ForcedPublish(context)
-            if time.time() - last > print_period:
-                p_R = workcell.X_WR.inverse() @ plant.CalcRelativeTransform(plant_context, plant.world_frame(),
-                                                                             edge).translation()
+            p_R = workcell.X_WR.inverse() @ plant.CalcRelativeTransform(plant_context, plant.world_frame(),
+                                                                         edge).translation()
+            if last_printed is None or np.linalg.norm(p_R - last_printed) > 1e-4:  # moved by 0.1 mm
                 print(f"card bottom-edge midpoint in R [mm]: {np.round(1e3 * p_R, 1)}   q = {np.round(q[:7], 3)}")
-                last = time.time()
-            time.sleep(0.05)
+                last_printed = p_R
+            time.sleep(poll_period)
     except KeyboardInterrupt:
         pass
