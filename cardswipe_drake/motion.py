@@ -10,7 +10,16 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-_HOLD, _MIN_JERK, _POLYNOMIAL = 0.0, 1.0, 2.0
+_HOLD, _MIN_JERK, _POLYNOMIAL, _PATH = 0.0, 1.0, 2.0, 3.0
+
+
+class PathCommand:
+    """A planned joint path for one move: the move_id it belongs to and a PiecewisePolynomial in time from the
+    move's start (0 .. duration). Sent beside a move_command with the same id (e.g. a Cartesian slide)."""
+
+    def __init__(self, move_id: float = -1.0, trajectory: PiecewisePolynomial = None):
+        self.move_id = move_id
+        self.trajectory = trajectory
 MOVE_COMMAND_SIZE = 2  # [move_id, duration] followed by the destination
 
 
@@ -30,6 +39,8 @@ class JointMoveSource(LeafSystem):
         first two samples, while the detector's latch (reset by the new move id) may still be the old move's.
       move_command (n + 2, optional): [move_id, duration s, destination q (n)]. A new move_id starts a
         minimum-jerk move from the current desired position (the sequencer's interface).
+      path_command (abstract PathCommand, optional): if it carries the new move_id, the move follows its path
+        (time from the move's start) instead of the minimum-jerk line in joint space.
     Output ports:
       desired_state (2n): q_d [rad], v_d [rad/s] for the controller.
       desired_acceleration (n, rad/s^2): the planned acceleration (feed-forward, and the inverse-dynamics
@@ -46,6 +57,7 @@ class JointMoveSource(LeafSystem):
         self._measured = self.DeclareVectorInputPort("measured_state", 2 * n)
         self._stop = self.DeclareVectorInputPort("stop", 1)
         self._command = self.DeclareVectorInputPort("move_command", n + MOVE_COMMAND_SIZE)
+        self._path = self.DeclareAbstractInputPort("path_command", AbstractValue.Make(PathCommand()))
         desired = self.DeclareDiscreteState(np.concatenate([q_initial, np.zeros(n)]))
         accel = self.DeclareDiscreteState(n)
         # plan: q0 (n), q1 (n), t0, duration, move_id, stopped, mode
@@ -111,6 +123,8 @@ class JointMoveSource(LeafSystem):
                 q_now = context.get_discrete_state(self._desired).get_value()[:n].copy()
                 q0, q1, t0, duration, move_id = q_now, command[2:].copy(), context.get_time(), command[1], command[0]
                 stopped, mode = 0.0, _MIN_JERK
+                if self._path.HasValue(context) and self._path.Eval(context).move_id == move_id:
+                    mode = _PATH
                 self._write_plan(discrete_state.get_mutable_vector(self._plan_index), q0, q1, t0, duration,
                                  move_id, mode)
         # The detector clears its latch one sample after it sees a new move id, so a stop is honoured from the
@@ -131,6 +145,16 @@ class JointMoveSource(LeafSystem):
             self._write_sample(discrete_state, q0 + p * delta, (dp / duration) * delta,
                                (ddp / (duration * duration)) * delta)
             progress = s
+        elif mode == _PATH:
+            trajectory = self._path.Eval(context).trajectory
+            tau = t - t0
+            if 0.0 < tau < trajectory.end_time():
+                self._write_sample(discrete_state, trajectory.value(tau).ravel(),
+                                   trajectory.EvalDerivative(tau, 1).ravel(), trajectory.EvalDerivative(tau, 2).ravel())
+            else:
+                q = trajectory.value(min(max(tau, 0.0), trajectory.end_time())).ravel()
+                self._write_sample(discrete_state, q, 0.0 * q, 0.0 * q)
+            progress = min(1.0, max(0.0, tau / duration))
         elif mode == _POLYNOMIAL:
             trajectory = context.get_abstract_state(self._trajectory_index).get_value()
             if trajectory.start_time() < t < trajectory.end_time():

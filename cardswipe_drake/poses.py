@@ -93,6 +93,23 @@ def polyline_trajectory(station, points_R, durations, t_start: float, q_seed, wa
     return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(np.array(times), np.array(samples).T, zero, zero)
 
 
+def card_edge_in_reader(station, q) -> np.ndarray:
+    """The card's bottom-edge midpoint (the origin of C) in R for WAM angles q, by forward kinematics."""
+    plant = station.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, station.wam, q)
+    X_WC = plant.GetBodyByName("card_top", station.card.instance).body_frame().CalcPoseInWorld(context)
+    return station.workcell.X_WR.inverse() @ X_WC.translation()
+
+
+def cartesian_slide(station, q_from, q_to, duration: float, waypoints: int = 13) -> PiecewisePolynomial:
+    """A slide from q_from toward q_to along the straight line between their card-edge points (in R), with
+    minimum-jerk timing, in time from 0 to duration; its end is q_to's edge point (IK may land a few mrad off q_to
+    in the arm's redundant direction)."""
+    return polyline_trajectory(station, [card_edge_in_reader(station, q_from), card_edge_in_reader(station, q_to)],
+                               [duration], 0.0, q_from, waypoints=waypoints)
+
+
 def _wam_position_indices(station):
     plant = station.plant
     return [plant.GetJointByName(f"wam_joint{i}", station.wam).position_start() for i in range(1, 8)]

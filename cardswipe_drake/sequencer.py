@@ -14,7 +14,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from .motion import MOVE_COMMAND_SIZE
+from .motion import MOVE_COMMAND_SIZE, PathCommand
 from .planner import MoveOutcome, SequencePlanner
 
 SEQUENCER_PERIOD = 0.02  # s: decisions happen at move boundaries; the detector's stop is immediate anyway
@@ -34,6 +34,7 @@ class PlannerHandle:
 
     def __init__(self, planner: Optional[SequencePlanner] = None):
         self.planner = planner
+        self.path = PathCommand()  # the path of the current move, if it has one (a Cartesian slide)
 
     def __copy__(self):
         return self
@@ -53,6 +54,9 @@ class KnnSequencer(LeafSystem):
       constrained (1, optional): the detector's latch; unconnected means the detector is off.
     Output ports:
       move_command (9): [move_id, duration s, destination q (7)] for JointMoveSource.
+      path_command (abstract motion.PathCommand): for a slide, the straight line of the card's edge to the
+        destination (a card slides along a slot in a line; one joint-space move arcs its edge 1-3 mm into the
+        slot floor); other moves are minimum-jerk in joint space.
       sequence_state (3): [done (0/1), success (0/1), moves commanded].
     State: the command (discrete), bookkeeping [reads at move start, move end time, waiting], and a
     PlannerHandle (abstract). Updated every 20 ms (an unrestricted update).
@@ -61,6 +65,7 @@ class KnnSequencer(LeafSystem):
     def __init__(self, durations, n_joints: int = 7, period: float = SEQUENCER_PERIOD):
         super().__init__()
         self._durations = durations
+        self._slide_path = None
         self._n = n_joints
         self._status = self.DeclareVectorInputPort("move_status", 4)
         self._state_in = self.DeclareVectorInputPort("wam_state", 2 * n_joints)
@@ -74,6 +79,8 @@ class KnnSequencer(LeafSystem):
         self._book = self.DeclareDiscreteState(np.array([0.0, np.nan, 0.0, 0.0, 0.0]))
         self._handle = self.DeclareAbstractState(AbstractValue.Make(PlannerHandle()))
         self.DeclareStateOutputPort("move_command", self._command)
+        self.DeclareAbstractOutputPort("path_command", lambda: AbstractValue.Make(PathCommand()), self._CalcPath,
+                                       prerequisites_of_calc={self.abstract_state_ticket(self._handle)})
         self.DeclareVectorOutputPort("sequence_state", 3, self._CalcSequenceState,
                                      prerequisites_of_calc={self.discrete_state_ticket(self._book)})
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._UpdateSequence)
@@ -84,6 +91,14 @@ class KnnSequencer(LeafSystem):
         command = np.concatenate([[0.0, 1.0], np.asarray(q_now, dtype=float)])
         context.get_mutable_discrete_state(self._command).set_value(command)
         context.get_mutable_discrete_state(self._book).set_value(np.array([0.0, 0.0, 0.0, 0.0, 0.0]))
+
+    def SetSlidePath(self, slide_path) -> None:
+        """slide_path(q_from, q_to, duration) -> PiecewisePolynomial in time from the move's start: how slides
+        move (station.build_station sets the Cartesian line). Without one, slides are joint-space moves."""
+        self._slide_path = slide_path
+
+    def _CalcPath(self, context, output):
+        output.set_value(context.get_abstract_state(self._handle).get_value().path)
 
     def GetPlanner(self, context) -> SequencePlanner:
         return context.get_abstract_state(self._handle).get_value().planner
@@ -124,8 +139,13 @@ class KnnSequencer(LeafSystem):
             return
         move = planner.next_move()
         duration = getattr(self._durations, "back" if move.is_return else move.phase)
+        move_id = command[0] + 1.0
+        handle = context.get_abstract_state(self._handle).get_value()
+        if self._slide_path is not None and move.is_phase and move.phase == "slide":
+            q_from = self._state_in.Eval(context)[:self._n].copy()
+            handle.path = PathCommand(move_id, self._slide_path(q_from, move.destination, duration))
         state.get_mutable_discrete_state(self._command).set_value(
-            np.concatenate([[command[0] + 1.0, duration], move.destination]))
+            np.concatenate([[move_id, duration], move.destination]))
         book[0], book[1], book[2] = reads, np.nan, book[2] + 1
         state.get_mutable_discrete_state(self._book).set_value(book)
 

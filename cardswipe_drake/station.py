@@ -157,6 +157,7 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         if detector is not None:
             builder.Connect(det.GetOutputPort("constrained"), sequencer.GetInputPort("constrained"))
         builder.Connect(sequencer.GetOutputPort("move_command"), moves.GetInputPort("move_command"))
+        builder.Connect(sequencer.GetOutputPort("path_command"), moves.GetInputPort("path_command"))
         systems["sequencer"] = sequencer
 
     # Logs at the WAM's 500 Hz (VectorLogSink is C++: almost free).
@@ -195,9 +196,13 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         builder.ExportOutput(det.GetOutputPort("constrained"), "constrained")
     diagram = builder.Build()
     diagram.set_name("cardswipe_station")
-    return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, control_plant=control_plant,
-                   scenario=scenario, wam=robot.wam, hand=robot.hand, card=card, workcell=workcell,
-                   systems=systems, meshcat=meshcat)
+    station = Station(diagram=diagram, plant=plant, scene_graph=scene_graph, control_plant=control_plant,
+                      scenario=scenario, wam=robot.wam, hand=robot.hand, card=card, workcell=workcell,
+                      systems=systems, meshcat=meshcat)
+    if with_sequencer:
+        from .poses import cartesian_slide
+        sequencer.SetSlidePath(lambda q_from, q_to, duration: cartesian_slide(station, q_from, q_to, duration))
+    return station
 
 
 def make_control_plant(scenario: Scenario) -> MultibodyPlant:

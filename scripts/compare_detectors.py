@@ -49,7 +49,8 @@ from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
-from cardswipe_drake.calibration import PAUSE, PAPER_SAMPLES, calibration_moves, mid_air, record_free_space
+from cardswipe_drake.calibration import (PAUSE, PAPER_SAMPLES, calibration_moves, mid_air, record_free_space,
+                                         start_move)
 from cardswipe_drake.card import bend_angles_deg
 from cardswipe_drake.detector import BackgroundModel
 from cardswipe_drake.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
@@ -98,11 +99,11 @@ def record_free_space_signals(scenario: Scenario, samples: int, seed: int) -> Fr
     source = station.systems["move_source"]
     source_context = source.GetMyMutableContextFromRoot(context)
     starts = []
-    for destination, duration in moves[1:]:
+    for destination, duration, is_slide in moves[1:]:
         if context.get_time() >= needed_time:
             break
         starts.append(context.get_time())
-        source.SetMove(source_context, destination, duration)
+        start_move(station, context, destination, duration, is_slide)
         simulator.AdvanceTo(context.get_time() + duration + PAUSE)
     logs = station.logs(context)
     if len(logs["time"]) < samples:
@@ -675,8 +676,8 @@ def in_diagram_free_space(scenario: Scenario, model: BackgroundModel, seed: int,
     latch = station.systems["detector"].GetOutputPort("constrained")
     detector_context = station.systems["detector"].GetMyContextFromRoot(context)
     stopped = 0
-    for destination, duration in plan[1:]:
-        source.SetMove(source_context, destination, duration)
+    for destination, duration, is_slide in plan[1:]:
+        start_move(station, context, destination, duration, is_slide)
         simulator.AdvanceTo(context.get_time() + duration + PAUSE)
         stopped += bool(latch.Eval(detector_context)[0])
     return dict(moves=moves, stopped=stopped, seed=seed)

@@ -25,7 +25,8 @@ slow press 16-50 ms at a bend <= 1.5 deg. A 25% less sensitive delta (0.6) misse
 import numpy as np
 import pytest
 
-from cardswipe_drake.calibration import PAUSE, SIGNAL_PORTS, calibrate, calibration_moves, mid_air, record_free_space
+from cardswipe_drake.calibration import (PAUSE, SIGNAL_PORTS, calibrate, calibration_moves, mid_air,
+                                         record_free_space, start_move)
 from cardswipe_drake.detector import BackgroundModel
 from cardswipe_drake.poses import card_pose_in_world, solve_card_pose
 from cardswipe_drake.robot import WAM_HOME
@@ -150,8 +151,8 @@ def free_space_moves_with_probe(scenario):
     source = station.systems["move_source"]
     detector = station.systems["detector"]
     seen, step, k = [], scenario.time_step, 0
-    for destination, duration in moves[1:]:
-        source.SetMove(source.GetMyMutableContextFromRoot(context), destination, duration)
+    for destination, duration, is_slide in moves[1:]:
+        start_move(station, context, destination, duration, is_slide)
         end = context.get_time() + duration + PAUSE
         while context.get_time() < end - 1e-9:
             k += 1
