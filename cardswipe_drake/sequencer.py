@@ -170,7 +170,7 @@ def run_sequence(station, planner: SequencePlanner, q_start, time_limit: Optiona
                  record_html: Optional[str] = None, seed: Optional[int] = None) -> Dict:
     """Simulates one behavioural sequence on a station built with_sequencer=True, from rest at q_start,
     until the planner is done (or `time_limit` simulated seconds, a backstop behind the planner's bound).
-    Returns the planner's result and what the physics saw."""
+    Returns the planner's result and what the physics saw (with the station's 500 Hz logs)."""
     from .simulation import make_simulator
     sequencer = station.systems["sequencer"]
     simulator = make_simulator(station, q_start, seed=seed)
@@ -200,6 +200,7 @@ def run_sequence(station, planner: SequencePlanner, q_start, time_limit: Optiona
     damage = station.diagram.GetOutputPort("damage").Eval(context)
     reasons = [a.reason or "read" for a in status.attempts]
     return dict(result=planner.result, timed_out=timed_out, sim_time_s=float(context.get_time()),
+                logs=station.logs(context),
                 wall_time_s=float(wall), max_bend_deg=float(max(damage[1], damage[2])),
                 card_left_gap=bool(damage[3]), reader_reasons=reasons,
                 reader_reason=None if status.read else (status.last_reason or "missed_slot"))

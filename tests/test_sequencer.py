@@ -78,3 +78,27 @@ def test_a_short_real_run_reads_and_learns(tmp_path):
     assert sum(success[10:]) > sum(success[:10]), success
     # Learning happened through the reader's feedback: the slide model holds a label for every trial's slide.
     assert all(t.moves for t in trials)
+
+
+
+def test_a_slide_moves_the_card_edge_along_a_straight_line():
+    """In mid-air (nothing to push it off its path) the sequencer's slide keeps the card's edge on the chord
+    from its start to its destination; one joint-space move would arc it 1-3 mm off (into the slot floor)."""
+    from cardswipe_drake.calibration import mid_air
+    from cardswipe_drake.poses import card_edge_in_reader
+    station = build_station(mid_air(load_scenario()), with_sequencer=True)
+    anchors = compute_anchors(station, "down")
+    q_start = start_configuration(station, ["slide"], "down", anchors)
+    planner = SequencePlanner(["slide"], {"slide": anchors.phases["slide"]}, q_start, learning=False, rng_seed=4,
+                              max_attempts=1, models=make_phase_models(["slide"], False))
+    run = run_sequence(station, planner, q_start)
+    move = planner.log[0].move
+    a, b = card_edge_in_reader(station, move.origin), card_edge_in_reader(station, move.destination)
+    direction = (b - a) / np.linalg.norm(b - a)
+    edges = np.array([card_edge_in_reader(station, q) for q in run["logs"]["wam_state"][::5, :7]])
+    along = (edges - a) @ direction
+    moving = (along > 0.05 * np.linalg.norm(b - a)) & (along < 0.95 * np.linalg.norm(b - a))
+    off_line = np.linalg.norm(np.cross(edges[moving] - a, direction), axis=1)
+    assert moving.sum() > 10, "the slide was sampled while under way"
+    assert off_line.max() < 0.3e-3, f"the edge left the chord by {off_line.max() * 1e3:.2f} mm"
+    assert np.linalg.norm(edges[-1] - b) < 0.5e-3, "and it ended at the destination's edge point"
