@@ -77,6 +77,7 @@ from pydrake.math import RigidTransform
 
 from .poses import IkError, card_pose_in_world, solve_card_pose
 from .robot import WAM_HOME
+from .scenario import AnchorsConfig
 
 DIRECTIONS = ("down", "up")
 PHASES = ("start", "insert", "slide")
@@ -90,44 +91,29 @@ class AnchorError(ValueError):
     """Bad anchor input (direction, geometry); the message names the field."""
 
 
-@dc.dataclass(frozen=True)
-class AnchorGeometry:
-    """Where the twelve anchors sit relative to the reader (all m; see the module docstring's sketch).
+# The geometry is the scenario's `anchors` section, so a scenario file or `--set anchors.insert_z_high=...` moves
+# the anchors of the sequencer, the calibration and `cardswipe anchors` alike.
+AnchorGeometry = AnchorsConfig
 
-    start_distance: the start rectangle's distance out from the board (along z_R). The paper: 10-15 cm.
-    start_length, start_width: its extent along the slot (x_R) and across it (y_R): the reader's face.
-    end_offset: the card's centre beyond the reader's entry (insert) and exit (slide) end, along x_R.
-    insert_half_width: the insert rectangle spans y_R in [-w, +w].
-    insert_floor_clearance: its lowest edge height above the slot floor.
-    insert_above_top: its highest edge height above the reader's top face (z_R = depth + this).
-    slide_half_width: the slide rectangle spans y_R in [-w, +w].
-    slide_z_low, slide_z_high: its edge heights relative to the slot floor (negative: into the floor).
-    """
 
-    start_distance: float = 0.125
-    start_length: float = 0.090
-    start_width: float = 0.026
-    end_offset: float = 0.010
-    insert_half_width: float = 1.5e-3
-    insert_floor_clearance: float = 1.0e-3
-    insert_above_top: float = 3.0e-3
-    slide_half_width: float = 2.0e-3
-    slide_z_low: float = -1.0e-3
-    slide_z_high: float = 5.0e-3
-
-    def __post_init__(self):
-        for field in dc.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise AnchorError(f"AnchorGeometry.{field.name} = {value!r}: expected a finite number (m)")
-        for name in ("start_distance", "start_length", "start_width", "insert_half_width", "slide_half_width"):
-            if getattr(self, name) <= 0:
-                raise AnchorError(f"AnchorGeometry.{name} = {getattr(self, name)!r}: expected > 0 m")
-        if self.end_offset < 0:
-            raise AnchorError(f"AnchorGeometry.end_offset = {self.end_offset!r}: expected >= 0 m (beyond the end)")
-        if self.slide_z_low >= self.slide_z_high:
-            raise AnchorError(f"AnchorGeometry.slide_z_low = {self.slide_z_low!r}: expected < slide_z_high "
-                              f"= {self.slide_z_high!r}")
+def check_geometry(g: AnchorGeometry) -> AnchorGeometry:
+    """Raises AnchorError naming the first field of `g` that is out of range; returns g."""
+    if not isinstance(g, AnchorGeometry):
+        raise AnchorError(f"geometry: expected a scenario.AnchorsConfig, got {type(g).__name__}")
+    for field in dc.fields(g):
+        value = getattr(g, field.name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise AnchorError(f"anchors.{field.name} = {value!r}: expected a finite number (m)")
+    for name in ("start_distance", "start_length", "start_width", "insert_half_width", "slide_half_width"):
+        if getattr(g, name) <= 0:
+            raise AnchorError(f"anchors.{name} = {getattr(g, name)!r}: expected > 0 m")
+    if g.end_offset < 0:
+        raise AnchorError(f"anchors.end_offset = {g.end_offset!r}: expected >= 0 m (beyond the end)")
+    for phase in ("insert", "slide"):
+        low, high = getattr(g, f"{phase}_z_low"), getattr(g, f"{phase}_z_high")
+        if low >= high:
+            raise AnchorError(f"anchors.{phase}_z_low = {low!r}: expected < {phase}_z_high = {high!r}")
+    return g
 
 
 @dc.dataclass
@@ -142,7 +128,7 @@ class Anchors:
     direction: str
     phases: Dict[str, np.ndarray]
     points_R: Dict[str, np.ndarray]
-    geometry: AnchorGeometry = dc.field(default_factory=AnchorGeometry)
+    geometry: AnchorGeometry = dc.field(default_factory=AnchorGeometry)  # where they were placed
 
     def to_dict(self) -> dict:
         """JSON-ready: joint angles in rad, points in mm."""
@@ -165,31 +151,31 @@ def _rectangle(centre, axis_a, half_a, axis_b, b_low, b_high) -> np.ndarray:
 
 
 def anchor_targets_in_reader(reader, direction: str = "down",
-                             geometry: AnchorGeometry = AnchorGeometry()) -> Dict[str, np.ndarray]:
-    """phase -> (4, 3) card bottom-edge midpoints in R for `reader` (a scenario.ReaderConfig); no IK."""
+                             geometry: Optional[AnchorGeometry] = None) -> Dict[str, np.ndarray]:
+    """phase -> (4, 3) card bottom-edge midpoints in R for `reader` (a scenario.ReaderConfig); no IK.
+    `geometry` defaults to the scenario's default `anchors` section."""
     sign = _check_direction(direction)
-    g = geometry
+    g = check_geometry(AnchorGeometry() if geometry is None else geometry)
     x, y, z = np.eye(3)
     x_insert = sign * (reader.body_length / 2 + g.end_offset)
     x_slide = -sign * (reader.body_length / 2 + g.end_offset)
     z_board = reader.depth - reader.body_height
     start = _rectangle([x_insert, 0.0, z_board + g.start_distance], x, g.start_length / 2,
                        y, -g.start_width / 2, g.start_width / 2)
-    insert = _rectangle([x_insert, 0.0, 0.0], y, g.insert_half_width,
-                        z, g.insert_floor_clearance, reader.depth + g.insert_above_top)
+    insert = _rectangle([x_insert, 0.0, 0.0], y, g.insert_half_width, z, g.insert_z_low, g.insert_z_high)
     slide = _rectangle([x_slide, 0.0, 0.0], y, g.slide_half_width, z, g.slide_z_low, g.slide_z_high)
     return {"start": start, "insert": insert, "slide": slide}
 
 
-def compute_anchors(station, direction: str = "down", geometry: AnchorGeometry = AnchorGeometry(),
+def compute_anchors(station, direction: str = "down", geometry: Optional[AnchorGeometry] = None,
                     q_seed=None) -> Anchors:
-    """The twelve anchors for `direction` ("down": top-down slides, "up": bottom-up) on station's reader.
+    """The twelve anchors for `direction` ("down": top-down slides, "up": bottom-up) on station's reader,
+    placed by `geometry` (default: the station scenario's `anchors` section).
 
     Solved start -> insert -> slide, each corner seeded from the previous solution (the first from q_seed,
     default robot.WAM_HOME), so all twelve lie on one IK branch and joint-space interpolation between them
     moves the card smoothly. Raises poses.IkError naming the corner that cannot be reached."""
-    if not isinstance(geometry, AnchorGeometry):
-        raise AnchorError(f"geometry: expected an AnchorGeometry, got {type(geometry).__name__}")
+    geometry = check_geometry(station.scenario.anchors if geometry is None else geometry)
     targets = anchor_targets_in_reader(station.scenario.reader, direction, geometry)
     q = np.array(WAM_HOME if q_seed is None else q_seed, dtype=float)
     if q.shape != (7,) or not np.all(np.isfinite(q)):
@@ -224,7 +210,7 @@ def card_edge_in_reader(station, q, plant_context=None) -> np.ndarray:
 
 
 def show_anchors(scenario, direction: str = "down", meshcat=None, record_html: Optional[str] = None,
-                 hold: float = 0.6, travel: float = 0.6, geometry: AnchorGeometry = AnchorGeometry()) -> Anchors:
+                 hold: float = 0.6, travel: float = 0.6, geometry: Optional[AnchorGeometry] = None) -> Anchors:
     """Shows the anchors in Meshcat: a sphere per anchor at its card-edge point (blue start, orange insert,
     green slide) and a recording of the robot posed at each anchor in turn (start, insert, slide, each in
     corner order; `hold` s at each, `travel` s between). `meshcat` defaults to a new

@@ -138,6 +138,23 @@ class SequencerConfig:
 
 
 @dc.dataclass
+class AnchorsConfig:
+    """Where the twelve anchor points of Fig. 5 sit relative to the reader (m; anchors.py has the sketch and the
+    reasons). Heights are of the card's bottom edge above the slot floor (negative: into the floor)."""
+
+    start_distance: float = 0.125  # the start rectangle, out from the board (the paper: 10-15 cm)
+    start_length: float = 0.090  # its extent along the slot: the reader's face
+    start_width: float = 0.026  # and across it
+    end_offset: float = 0.010  # the card's centre beyond the entry (insert) and exit (slide) end
+    insert_half_width: float = 1.5e-3  # the insert rectangle spans y_R in [-w, +w]
+    insert_z_low: float = 1.0e-3
+    insert_z_high: float = 21.0e-3
+    slide_half_width: float = 2.0e-3
+    slide_z_low: float = -1.0e-3
+    slide_z_high: float = 5.0e-3
+
+
+@dc.dataclass
 class Scenario:
     time_step: float = 0.002  # s, the WAM's 500 Hz
     discrete_contact_approximation: str = "sap"
@@ -152,6 +169,7 @@ class Scenario:
     damage: DamageConfig = dc.field(default_factory=DamageConfig)
     detector: DetectorConfig = dc.field(default_factory=DetectorConfig)
     sequencer: SequencerConfig = dc.field(default_factory=SequencerConfig)
+    anchors: AnchorsConfig = dc.field(default_factory=AnchorsConfig)
 
 
 def default_scenario_path() -> Path:
@@ -285,4 +303,9 @@ def validate(s: Scenario) -> None:
     _require(q.max_moves >= 1, "sequencer.max_moves", ">= 1", q.max_moves)
     _require(q.consecutive_next_failures >= 1, "sequencer.consecutive_next_failures", ">= 1",
              q.consecutive_next_failures)
+    from .anchors import AnchorError, check_geometry
+    try:
+        check_geometry(s.anchors)
+    except AnchorError as e:
+        raise ScenarioError(f"scenario field {e}") from None
     _require(0 < s.damage.max_bend_deg < 180, "damage.max_bend_deg", "0..180 degrees", s.damage.max_bend_deg)

@@ -15,7 +15,7 @@ from cardswipe_drake.anchors import (DIRECTIONS, MESHCAT_PREFIX, PHASES, AnchorE
 from cardswipe_drake.learner import sample_candidates
 from cardswipe_drake.poses import card_pose_in_world
 from cardswipe_drake.reader import StripeSpec
-from cardswipe_drake.scenario import load_scenario
+from cardswipe_drake.scenario import ScenarioError, load_scenario
 from cardswipe_drake.station import build_station
 
 MOVE = np.array([0.0, 0.03, 0.0])  # m, world: the reader moved 3 cm sideways
@@ -174,9 +174,11 @@ def test_bad_inputs_are_named(station):
     with pytest.raises(AnchorError, match="direction"):
         compute_anchors(station, "sideways")
     with pytest.raises(AnchorError, match="insert_half_width"):
-        AnchorGeometry(insert_half_width=-1e-3)
+        compute_anchors(station, "down", AnchorGeometry(insert_half_width=-1e-3))
     with pytest.raises(AnchorError, match="slide_z_low"):
-        AnchorGeometry(slide_z_low=0.01, slide_z_high=0.0)
+        anchor_targets_in_reader(station.scenario.reader, "down", AnchorGeometry(slide_z_low=0.01, slide_z_high=0.0))
+    with pytest.raises(ScenarioError, match="anchors.insert_z_low"):
+        load_scenario(overrides=["anchors.insert_z_low=0.03"])
     with pytest.raises(AnchorError, match="q_seed"):
         compute_anchors(station, "down", q_seed=[0.0] * 6)
 
