@@ -36,8 +36,9 @@ def mid_air(scenario: Scenario) -> Scenario:
 
 
 def calibration_moves(station, rng: np.random.Generator, count: int):
-    """`count` (destination, duration, is_slide) moves of the sequencer's own kinds (a slide runs along the
-    straight line of the card's edge, as KnnSequencer moves it), alternating top-down and bottom-up:
+    """`count` (destination, duration, straight) moves of the sequencer's own kinds (an insert and a slide, and
+    the returns that undo them, run along the straight line of the card's edge, as KnnSequencer moves them),
+    alternating top-down and bottom-up:
     from the Exp. 2 start configuration through a start, an insert and a slide destination (each drawn from
     its anchors' region), the returns the sequencer makes after a failure (slide -> insert -> start), back to
     the start configuration; and the Exp. 1 slide from the top of the gap and back."""
@@ -57,11 +58,11 @@ def calibration_moves(station, rng: np.random.Generator, count: int):
         anchors, (exp2_home, exp1_home) = regions[direction], homes[direction]
         start, insert, slide = (sample_candidates(anchors.phases[p], n=1, rng=rng)[0]
                                 for p in ("start", "insert", "slide"))
-        moves += [(exp2_home, d.start, False), (start, d.start, False), (insert, d.insert, False),
-                  (slide, d.slide, True), (insert, d.back, False), (start, d.back, False), (exp2_home, d.back, False),
+        moves += [(exp2_home, d.start, False), (start, d.start, False), (insert, d.insert, True),
+                  (slide, d.slide, True), (insert, d.back, True), (start, d.back, True), (exp2_home, d.back, False),
                   (exp1_home, d.start, False),
                   (sample_candidates(anchors.phases["slide"], n=1, rng=rng)[0], d.slide, True),
-                  (exp1_home, d.back, False)]
+                  (exp1_home, d.back, True)]
         cycle += 1
     return moves[:count]
 
@@ -87,10 +88,10 @@ def record_free_space(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: 
     source = station.systems["move_source"]
     source_context = source.GetMyMutableContextFromRoot(context)
     bar = tqdm(total=samples, unit="sample", desc=f"calibrate ({signal})", disable=not progress, leave=False)
-    for destination, duration, is_slide in moves[1:]:
+    for destination, duration, straight in moves[1:]:
         if context.get_time() >= needed_time:
             break
-        start_move(station, context, destination, duration, is_slide)
+        start_move(station, context, destination, duration, straight)
         simulator.AdvanceTo(context.get_time() + duration + PAUSE)
         bar.n = min(samples, int(context.get_time() / step))
         bar.refresh()
@@ -105,15 +106,16 @@ def record_free_space(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: 
 PAUSE = 0.05  # s at rest between moves, as the sequencer leaves between phases
 
 
-def start_move(station, context, destination, duration: float, is_slide: bool) -> None:
+def start_move(station, context, destination, duration: float, straight: bool) -> None:
     """Starts one calibration move on the station's move source (root context), as the sequencer would:
-    a slide along the straight line of the card's edge, anything else minimum-jerk in joint space."""
+    an insert or a slide (straight) along the straight line of the card's edge, anything else minimum-jerk in
+    joint space."""
     source = station.systems["move_source"]
     source_context = source.GetMyMutableContextFromRoot(context)
-    if is_slide:
-        from .poses import cartesian_slide
+    if straight:
+        from .poses import straight_edge_path
         q_now = station.plant.GetPositions(station.plant_context(context), station.wam)
-        path = cartesian_slide(station, q_now, destination, duration)
+        path = straight_edge_path(station, q_now, destination, duration)
         path.shiftRight(context.get_time())
         source.SetTrajectory(source_context, path)
     else:

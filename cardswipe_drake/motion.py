@@ -20,7 +20,7 @@ class PathCommand:
     def __init__(self, move_id: float = -1.0, trajectory: PiecewisePolynomial = None):
         self.move_id = move_id
         self.trajectory = trajectory
-MOVE_COMMAND_SIZE = 2  # [move_id, duration] followed by the destination
+MOVE_COMMAND_SIZE = 3  # [move_id, duration, stoppable] followed by the destination
 
 
 def min_jerk(s: float):
@@ -36,9 +36,12 @@ class JointMoveSource(LeafSystem):
       measured_state (2n: q [rad], v [rad/s]): the arm's estimated state; a stop holds its q.
       stop (1, optional): > 0.5 stops the current move at once and holds the measured position (the paper's
         reaction to a detected constraint). Stays stopped until a new move starts. Ignored during a move's
-        first two samples, while the detector's latch (reset by the new move id) may still be the old move's.
-      move_command (n + 2, optional): [move_id, duration s, destination q (n)]. A new move_id starts a
-        minimum-jerk move from the current desired position (the sequencer's interface).
+        first two samples, while the detector's latch (reset by the new move id) may still be the old move's,
+        and during a move commanded as not stoppable.
+      move_command (n + 3, optional): [move_id, duration s, stoppable (0/1), destination q (n)]. A new move_id
+        starts a minimum-jerk move from the current desired position (the sequencer's interface). The
+        sequencer's returns are not stoppable: they retrace the way the arm came, and a return stopped halfway
+        would leave the card where the last attempt jammed it, to be jammed again by the next attempt.
       path_command (abstract PathCommand, optional): if it carries the new move_id, the move follows its path
         (time from the move's start) instead of the minimum-jerk line in joint space.
     Output ports:
@@ -60,8 +63,8 @@ class JointMoveSource(LeafSystem):
         self._path = self.DeclareAbstractInputPort("path_command", AbstractValue.Make(PathCommand()))
         desired = self.DeclareDiscreteState(np.concatenate([q_initial, np.zeros(n)]))
         accel = self.DeclareDiscreteState(n)
-        # plan: q0 (n), q1 (n), t0, duration, move_id, stopped, mode
-        self._plan_index = self.DeclareDiscreteState(np.concatenate([q_initial, q_initial, [0, 1, 0, 0, _HOLD]]))
+        # plan: q0 (n), q1 (n), t0, duration, move_id, stopped, mode, stoppable
+        self._plan_index = self.DeclareDiscreteState(np.concatenate([q_initial, q_initial, [0, 1, 0, 0, _HOLD, 1]]))
         status = self.DeclareDiscreteState(np.array([0.0, 1.0, 1.0, 0.0]))
         self._trajectory_index = self.DeclareAbstractState(AbstractValue.Make(PiecewisePolynomial()))
         self.DeclareStateOutputPort("desired_state", desired)
@@ -108,29 +111,30 @@ class JointMoveSource(LeafSystem):
         return dict(move_id=int(move_id), progress=float(progress), done=bool(done), stopped=bool(stopped))
 
     # --- the 2 ms update --------------------------------------------------------------------------------
-    def _write_plan(self, plan_state, q0, q1, t0, duration, move_id, mode, stopped=0.0):
-        plan_state.set_value(np.concatenate([q0, q1, [t0, duration, move_id, stopped, mode]]))
+    def _write_plan(self, plan_state, q0, q1, t0, duration, move_id, mode, stopped=0.0, stoppable=1.0):
+        plan_state.set_value(np.concatenate([q0, q1, [t0, duration, move_id, stopped, mode, stoppable]]))
 
     def _UpdateSample(self, context, discrete_state):
         n = self._n
         plan = context.get_discrete_state(self._plan_index).get_value()
         t = context.get_time() + self._period  # the sample the plant will use during the next step
         q0, q1 = plan[:n], plan[n:2 * n]
-        t0, duration, move_id, stopped, mode = plan[2 * n:]
+        t0, duration, move_id, stopped, mode, stoppable = plan[2 * n:]
         if self._command.HasValue(context):
             command = self._command.Eval(context)
             if command[0] != move_id:
                 q_now = context.get_discrete_state(self._desired).get_value()[:n].copy()
-                q0, q1, t0, duration, move_id = q_now, command[2:].copy(), context.get_time(), command[1], command[0]
-                stopped, mode = 0.0, _MIN_JERK
+                q0, q1, t0, duration, move_id = (q_now, command[MOVE_COMMAND_SIZE:].copy(), context.get_time(),
+                                                 command[1], command[0])
+                stopped, mode, stoppable = 0.0, _MIN_JERK, command[2]
                 if self._path.HasValue(context) and self._path.Eval(context).move_id == move_id:
                     mode = _PATH
                 self._write_plan(discrete_state.get_mutable_vector(self._plan_index), q0, q1, t0, duration,
-                                 move_id, mode)
+                                 move_id, mode, stoppable=stoppable)
         # The detector clears its latch one sample after it sees a new move id, so a stop is honoured from the
         # move's third sample on; before that the latch may still belong to the previous move.
         fresh = context.get_time() - t0 < 2.5 * self._period
-        if (not stopped and mode != _HOLD and not fresh and self._stop.HasValue(context)
+        if (not stopped and stoppable > 0.5 and mode != _HOLD and not fresh and self._stop.HasValue(context)
                 and self._stop.Eval(context)[0] > 0.5):
             q_hold = self._measured.Eval(context)[:n].copy()
             self._write_plan(discrete_state.get_mutable_vector(self._plan_index), q_hold, q_hold, t0, duration,

@@ -12,6 +12,9 @@ from pydrake.solvers import Solve
 from pydrake.trajectories import PiecewisePolynomial
 
 
+_SEED_NUDGES = (0.0, 0.02, -0.02, 0.05 * np.array([1, -1, 1, -1, 1, -1, 1]))  # rad, added to the arm's seed
+
+
 class IkError(RuntimeError):
     """No joint configuration reaches the requested card pose."""
 
@@ -52,8 +55,15 @@ def solve_card_pose(station, X_WC: RigidTransform, q_seed, position_tolerance=1e
     seed = np.zeros(plant.num_positions())
     seed[wam_q] = q_seed
     ik.prog().AddQuadraticErrorCost(np.eye(len(wam_q)), np.asarray(q_seed, dtype=float), q[wam_q])
-    ik.prog().SetInitialGuess(q, seed)
-    result = Solve(ik.prog())
+    # SNOPT now and then stalls from the seed itself (about 1 in 30 straight inserts' waypoints, measured);
+    # restarting it a little off the seed, the same fixed ways every time, keeps the answer deterministic.
+    for nudge in _SEED_NUDGES:
+        guess = seed.copy()
+        guess[wam_q] += nudge
+        ik.prog().SetInitialGuess(q, guess)
+        result = Solve(ik.prog())
+        if result.is_success():
+            break
     if not result.is_success():
         raise IkError(f"no WAM configuration puts the card at p_W = {X_WC.translation()} "
                       f"(solver {result.get_solver_id().name()})")
@@ -102,10 +112,11 @@ def card_edge_in_reader(station, q) -> np.ndarray:
     return station.workcell.X_WR.inverse() @ X_WC.translation()
 
 
-def cartesian_slide(station, q_from, q_to, duration: float, waypoints: int = 13) -> PiecewisePolynomial:
-    """A slide from q_from toward q_to along the straight line between their card-edge points (in R), with
-    minimum-jerk timing, in time from 0 to duration; its end is q_to's edge point (IK may land a few mrad off q_to
-    in the arm's redundant direction)."""
+def straight_edge_path(station, q_from, q_to, duration: float, waypoints: int = 13) -> PiecewisePolynomial:
+    """A move from q_from toward q_to that carries the card's bottom-edge midpoint along the straight line
+    between their edge points (in R), the card seated-upright all the way, with minimum-jerk timing, in time
+    from 0 to duration; its end is q_to's edge point (IK may land a few mrad off q_to in the arm's redundant
+    direction). How inserts and slides move (sequencer.STRAIGHT_PHASES)."""
     return polyline_trajectory(station, [card_edge_in_reader(station, q_from), card_edge_in_reader(station, q_to)],
                                [duration], 0.0, q_from, waypoints=waypoints)
 

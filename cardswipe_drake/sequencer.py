@@ -17,6 +17,10 @@ from pydrake.systems.framework import LeafSystem
 from .motion import MOVE_COMMAND_SIZE, PathCommand
 from .planner import MoveOutcome, SequencePlanner
 
+# Phases whose moves (and returns) carry the card's edge along a straight line: a card enters and runs along a
+# slot in a line, and a joint-space move from the start point arcs the edge 2-3 mm across the gap at the top
+# face (measured on the insert's stops), one from the insert point arcs it 1-3 mm into the slot floor.
+STRAIGHT_PHASES = ("insert", "slide")
 SEQUENCER_PERIOD = 0.02  # s: decisions happen at move boundaries; the detector's stop is immediate anyway
 SETTLE = 0.05  # s at rest after each move before the next decision (as during calibration)
 # After an emergency stop the arm brakes onto the held position; the next move waits until it has, or the
@@ -53,10 +57,10 @@ class KnnSequencer(LeafSystem):
       damage (7): from DamageMonitor; damage[0] > 0.5 means the experimenter interrupts.
       constrained (1, optional): the detector's latch; unconnected means the detector is off.
     Output ports:
-      move_command (9): [move_id, duration s, destination q (7)] for JointMoveSource.
-      path_command (abstract motion.PathCommand): for a slide, the straight line of the card's edge to the
-        destination (a card slides along a slot in a line; one joint-space move arcs its edge 1-3 mm into the
-        slot floor); other moves are minimum-jerk in joint space.
+      move_command (10): [move_id, duration s, stoppable (0/1), destination q (7)] for JointMoveSource; phase
+        moves are stoppable by the detector, returns are not.
+      path_command (abstract motion.PathCommand): for an insert or a slide (and their returns), the straight
+        line of the card's edge to the destination; start moves are minimum-jerk in joint space.
       sequence_state (3): [done (0/1), success (0/1), moves commanded].
     State: the command (discrete), bookkeeping [reads at move start, move end time, waiting], and a
     PlannerHandle (abstract). Updated every 20 ms (an unrestricted update).
@@ -65,7 +69,7 @@ class KnnSequencer(LeafSystem):
     def __init__(self, durations, n_joints: int = 7, period: float = SEQUENCER_PERIOD):
         super().__init__()
         self._durations = durations
-        self._slide_path = None
+        self._straight_path = None
         self._n = n_joints
         self._status = self.DeclareVectorInputPort("move_status", 4)
         self._state_in = self.DeclareVectorInputPort("wam_state", 2 * n_joints)
@@ -88,14 +92,15 @@ class KnnSequencer(LeafSystem):
     def SetPlanner(self, context, planner: SequencePlanner, q_now) -> None:
         """Starts a new sequence (context: this system's). q_now: where the arm is, to hold until the first move."""
         context.get_mutable_abstract_state(self._handle).set_value(PlannerHandle(planner))
-        command = np.concatenate([[0.0, 1.0], np.asarray(q_now, dtype=float)])
+        command = np.concatenate([[0.0, 1.0, 1.0], np.asarray(q_now, dtype=float)])
         context.get_mutable_discrete_state(self._command).set_value(command)
         context.get_mutable_discrete_state(self._book).set_value(np.array([0.0, 0.0, 0.0, 0.0, 0.0]))
 
-    def SetSlidePath(self, slide_path) -> None:
-        """slide_path(q_from, q_to, duration) -> PiecewisePolynomial in time from the move's start: how slides
-        move (station.build_station sets the Cartesian line). Without one, slides are joint-space moves."""
-        self._slide_path = slide_path
+    def SetStraightPath(self, straight_path) -> None:
+        """straight_path(q_from, q_to, duration) -> PiecewisePolynomial in time from the move's start: how the
+        moves of STRAIGHT_PHASES, and the returns that undo them, move (station.build_station sets
+        poses.straight_edge_path). Without one, every move is a joint-space move."""
+        self._straight_path = straight_path
 
     def _CalcPath(self, context, output):
         output.set_value(context.get_abstract_state(self._handle).get_value().path)
@@ -141,11 +146,11 @@ class KnnSequencer(LeafSystem):
         duration = getattr(self._durations, "back" if move.is_return else move.phase)
         move_id = command[0] + 1.0
         handle = context.get_abstract_state(self._handle).get_value()
-        if self._slide_path is not None and move.is_phase and move.phase == "slide":
+        if self._straight_path is not None and move.phase in STRAIGHT_PHASES:
             q_from = self._state_in.Eval(context)[:self._n].copy()
-            handle.path = PathCommand(move_id, self._slide_path(q_from, move.destination, duration))
+            handle.path = PathCommand(move_id, self._straight_path(q_from, move.destination, duration))
         state.get_mutable_discrete_state(self._command).set_value(
-            np.concatenate([[move_id, duration], move.destination]))
+            np.concatenate([[move_id, duration, 0.0 if move.is_return else 1.0], move.destination]))
         book[0], book[1], book[2] = reads, np.nan, book[2] + 1
         state.get_mutable_discrete_state(self._book).set_value(book)
 

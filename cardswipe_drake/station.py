@@ -4,7 +4,7 @@ Built in Drake's order: plant and scene graph, models, finalize, controller, sen
 visualisation, build. The returned Station keeps handles to everything a script or test needs.
 
 Exported ports of the diagram:
-  inputs:  move_command (9: [move_id, duration s, q (7)])   -- see motion.JointMoveSource
+  inputs:  move_command (10: [move_id, duration s, stoppable, q (7)])   -- see motion.JointMoveSource
   outputs: measured_torque (7, N m)        -- what the WAM reports: commanded torque + sensor noise
            expected_torque (7, N m)        -- InverseDynamics(measured state, planned acceleration)
            external_torque_estimate (7)    -- measured - expected
@@ -200,8 +200,8 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
                       scenario=scenario, wam=robot.wam, hand=robot.hand, card=card, workcell=workcell,
                       systems=systems, meshcat=meshcat)
     if with_sequencer:
-        from .poses import cartesian_slide
-        sequencer.SetSlidePath(lambda q_from, q_to, duration: cartesian_slide(station, q_from, q_to, duration))
+        from .poses import straight_edge_path
+        sequencer.SetStraightPath(lambda q_from, q_to, duration: straight_edge_path(station, q_from, q_to, duration))
     return station
 
 

@@ -99,11 +99,11 @@ def record_free_space_signals(scenario: Scenario, samples: int, seed: int) -> Fr
     source = station.systems["move_source"]
     source_context = source.GetMyMutableContextFromRoot(context)
     starts = []
-    for destination, duration, is_slide in moves[1:]:
+    for destination, duration, straight in moves[1:]:
         if context.get_time() >= needed_time:
             break
         starts.append(context.get_time())
-        start_move(station, context, destination, duration, is_slide)
+        start_move(station, context, destination, duration, straight)
         simulator.AdvanceTo(context.get_time() + duration + PAUSE)
     logs = station.logs(context)
     if len(logs["time"]) < samples:
@@ -676,8 +676,8 @@ def in_diagram_free_space(scenario: Scenario, model: BackgroundModel, seed: int,
     latch = station.systems["detector"].GetOutputPort("constrained")
     detector_context = station.systems["detector"].GetMyContextFromRoot(context)
     stopped = 0
-    for destination, duration, is_slide in plan[1:]:
-        start_move(station, context, destination, duration, is_slide)
+    for destination, duration, straight in plan[1:]:
+        start_move(station, context, destination, duration, straight)
         simulator.AdvanceTo(context.get_time() + duration + PAUSE)
         stopped += bool(latch.Eval(detector_context)[0])
     return dict(moves=moves, stopped=stopped, seed=seed)

@@ -151,8 +151,8 @@ def free_space_moves_with_probe(scenario):
     source = station.systems["move_source"]
     detector = station.systems["detector"]
     seen, step, k = [], scenario.time_step, 0
-    for destination, duration, is_slide in moves[1:]:
-        start_move(station, context, destination, duration, is_slide)
+    for destination, duration, straight in moves[1:]:
+        start_move(station, context, destination, duration, straight)
         end = context.get_time() + duration + PAUSE
         while context.get_time() < end - 1e-9:
             k += 1

@@ -81,18 +81,22 @@ def test_a_short_real_run_reads_and_learns(tmp_path):
 
 
 
-def test_a_slide_moves_the_card_edge_along_a_straight_line():
-    """In mid-air (nothing to push it off its path) the sequencer's slide keeps the card's edge on the chord
-    from its start to its destination; one joint-space move would arc it 1-3 mm off (into the slot floor)."""
+@pytest.mark.parametrize("phases, phase", [(["slide"], "slide"), (["start", "insert", "slide"], "insert")])
+def test_inserts_and_slides_move_the_card_edge_along_a_straight_line(phases, phase):
+    """In mid-air (nothing to push it off its path) the sequencer's insert and slide keep the card's edge on the
+    chord from its start to its destination; one joint-space move would arc it 1-3 mm off (a slide into the slot
+    floor, an insert across the gap's mouth)."""
     from cardswipe_drake.calibration import mid_air
     from cardswipe_drake.poses import card_edge_in_reader
     station = build_station(mid_air(load_scenario()), with_sequencer=True)
     anchors = compute_anchors(station, "down")
-    q_start = start_configuration(station, ["slide"], "down", anchors)
-    planner = SequencePlanner(["slide"], {"slide": anchors.phases["slide"]}, q_start, learning=False, rng_seed=4,
-                              max_attempts=1, models=make_phase_models(["slide"], False))
+    q_start = start_configuration(station, phases, "down", anchors)
+    index = phases.index(phase)
+    planner = SequencePlanner(phases, {p: anchors.phases[p] for p in phases}, q_start, learning=False, rng_seed=4,
+                              max_attempts=index + 1, models=make_phase_models(phases, False))
     run = run_sequence(station, planner, q_start)
-    move = planner.log[0].move
+    move = planner.log[index].move
+    assert move.phase == phase and move.is_phase
     a, b = card_edge_in_reader(station, move.origin), card_edge_in_reader(station, move.destination)
     direction = (b - a) / np.linalg.norm(b - a)
     edges = np.array([card_edge_in_reader(station, q) for q in run["logs"]["wam_state"][::5, :7]])
