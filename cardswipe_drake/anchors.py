@@ -22,11 +22,11 @@ Bottom-up (``"up"``): the mirror image in x_R, the card in the same orientation.
       ^
   116 +                o-------------------------o  start S: start_distance [125 mm] out from the board,
       :                                               x_R = +55 +- start_length/2 [45], y_R +- 13 (not drawn)
-   21 +                                     o       insert I, upper corners: insert_above_top [3] over the top
    18 +       +=====================+ - - - - - -  top face (z_R = depth)
       |       |   slot, head at 0   |
     5 +   o   |                     |               slide Z, upper corners: slide_z_high [5]
-    1 +   |   |                     |       o       insert I, lower corners: insert_floor_clearance [1]
+    4 +   |   |                     |       o       insert I, upper corners: insert_z_high [4]
+  0.5 +   |   |                     |       o       insert I, lower corners: insert_z_low [0.5]
     0 +---|---+---------------------+-----------    slot floor (a seated card's edge)
    -1 +   o                                         slide Z, lower corners: slide_z_low [-1]: into the floor
    -9 +=========================================    board (z_R = depth - body_height)
@@ -35,13 +35,13 @@ Bottom-up (``"up"``): the mirror image in x_R, the card in the same orientation.
   End view of the insert rectangle (x_R out of the page):
 
      z_R
-      ^    I3 o--------------o I2     above the top face: the card stays out of the slot
-   18 + ######|#####|  |#####|######  wall tops at |y_R| >= gap/2 [0.6 mm]
-      | ######|#####|  |#####|######
-      | ######|#####|  |#####|######
-    1 + ###I0 o-----|--|-----o I1###  y_R = -+insert_half_width [1.5 mm]
-      +-------------+--+-------------> y_R
-                  -0.6 +0.6 mm
+      ^
+   18 + ######|  |######  wall tops at |y_R| >= gap/2 [0.6 mm]
+      | ######|  |######
+    4 + ##I3 o----o I2##  the card's edge in the gap, near the floor; its hand up to 1.5 mm off the gap's
+  0.5 + ##I0 o----o I1##  centre line, so most corners bend the card against a wall (y_R = -+1.5 mm)
+      +-------+--+-------> y_R
+           -0.6 +0.6 mm
 
 Why these numbers:
   * x: the card's centre 1 cm OUTSIDE each end. At the insert the card's bottom edge is then in the slot over
@@ -50,10 +50,12 @@ Why these numbers:
     At the slide's end the whole card has passed the head (its trailing corner 12 mm past it) while 33 mm of
     its edge is still in the gap. One centimetre inside the ends instead would put the head 0.4 mm inside the
     encoded region at the insert: no read, ever.
-  * insert, across the gap: a 0.76 mm card fits a 1.2 mm gap with +-0.22 mm to spare; its edge lands fully on a
-    wall top beyond |y_R| = gap/2 + thickness/2 = 0.98 mm. +-1.5 mm puts about 15% of the region cleanly in the
-    gap, 50% straddling a wall's edge and 35% on a wall top. In depth, from 1 mm above the floor (where a slide
-    should start) to 3 mm above the top face, so about 15% of the region leaves the card above the slot.
+  * insert, across the gap: a 0.76 mm card fits a 1.2 mm gap with +-0.22 mm to spare. The insert is a straight
+    line of the edge from the start point (sequencer.STRAIGHT_PHASES), so where it crosses the top face
+    depends on both destinations: y ~ y_I + 0.16 (y_S - y_I). Only about 15% of the region is in the gap
+    itself; with the start's spread, a few percent of random (start, insert) pairs enter cleanly: the two
+    phases have something to learn together. In depth, 0.5-4 mm above the floor: a straight slide from
+    higher up passes the head with the track above its window, and never reads.
   * slide: the card's edge is held by the gap, so a hand off the centre line by a millimetre or two bends the
     card against a wall (the paper's Fig. 7 failure) and the stripe must still touch the head; below the floor
     (-1 mm) the card is driven into it, above ~1.4 mm the track rides out of the head's window. +-2 mm and

@@ -147,8 +147,10 @@ class AnchorsConfig:
     start_width: float = 0.026  # and across it
     end_offset: float = 0.010  # the card's centre beyond the entry (insert) and exit (slide) end
     insert_half_width: float = 1.5e-3  # the insert rectangle spans y_R in [-w, +w]
-    insert_z_low: float = 1.0e-3
-    insert_z_high: float = 21.0e-3
+    # The insert ends with the edge in the gap, 0.5-4 mm off the floor: a straight slide from higher passes the
+    # head with the track above its window (no read, ever), and from above the top face it lands on a wall top.
+    insert_z_low: float = 0.5e-3
+    insert_z_high: float = 4.0e-3
     slide_half_width: float = 2.0e-3
     slide_z_low: float = -1.0e-3
     slide_z_high: float = 5.0e-3

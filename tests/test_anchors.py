@@ -75,8 +75,9 @@ def test_targets_sit_where_the_reader_and_the_card_say(station):
         np.testing.assert_allclose(t["start"][:, 2], g.start_distance - (r.body_height - r.depth))
         np.testing.assert_allclose(np.ptp(t["start"][:, :2], axis=0), [r.body_length, r.body_width])
         np.testing.assert_allclose(t["start"][:, 0].mean(), t["insert"][0, 0])
-        # The insert rectangle spans from inside the gap to above the top face, wider than the gap.
-        assert t["insert"][:, 2].min() < r.head_height < r.depth < t["insert"][:, 2].max()
+        # The insert rectangle: the card's edge in the gap, in its bottom quarter (so that a straight slide from
+        # it can pass the head with the track in the window), and wider than the gap.
+        assert 0.0 < t["insert"][:, 2].min() < t["insert"][:, 2].max() < r.depth / 4
         assert np.abs(t["insert"][:, 1]).max() > r.gap / 2 + station.scenario.card.thickness / 2
         # Cyclic order: consecutive corners (and the last and the first) differ along one axis only.
         for phase in PHASES:
@@ -159,10 +160,9 @@ def test_candidates_land_in_the_rectangles_and_insert_candidates_straddle_the_ga
         if phase == "insert":
             clearance = r.gap / 2 - card.thickness / 2
             in_gap = (np.abs(p[:, 1]) < clearance) & (p[:, 2] < r.depth)
-            on_wall = np.abs(p[:, 1]) > r.gap / 2 + card.thickness / 2
-            above = p[:, 2] > r.depth
-            assert in_gap.sum() >= 5 and on_wall.sum() >= 20 and above.sum() >= 5, \
-                (in_gap.sum(), on_wall.sum(), above.sum())
+            bent_into_a_wall = np.abs(p[:, 1]) > r.gap / 2 + card.thickness / 2
+            assert in_gap.sum() >= 5 and bent_into_a_wall.sum() >= 20 and np.all(p[:, 2] < r.depth), \
+                (in_gap.sum(), bent_into_a_wall.sum())
         if phase == "slide":
             along_floor = (np.abs(p[:, 1]) < r.gap / 2) & (np.abs(p[:, 2]) < r.head_window)
             into_wall = np.abs(p[:, 1]) > r.gap / 2
