@@ -25,8 +25,8 @@ Bottom-up (``"up"``): the mirror image in x_R, the card in the same orientation.
    18 +       +=====================+ - - - - - -  top face (z_R = depth)
       |       |   slot, head at 0   |
     5 +   o   |                     |               slide Z, upper corners: slide_z_high [5]
-    4 +   |   |                     |       o       insert I, upper corners: insert_z_high [4]
-  0.5 +   |   |                     |       o       insert I, lower corners: insert_z_low [0.5]
+  1.5 +   |   |                     |       o       insert I, upper corners: insert_z_high [1.5]
+  0.3 +   |   |                     |       o       insert I, lower corners: insert_z_low [0.3]
     0 +---|---+---------------------+-----------    slot floor (a seated card's edge)
    -1 +   o                                         slide Z, lower corners: slide_z_low [-1]: into the floor
    -9 +=========================================    board (z_R = depth - body_height)
@@ -38,8 +38,8 @@ Bottom-up (``"up"``): the mirror image in x_R, the card in the same orientation.
       ^
    18 + ######|  |######  wall tops at |y_R| >= gap/2 [0.6 mm]
       | ######|  |######
-    4 + ##I3 o----o I2##  the card's edge in the gap, near the floor; its hand up to 1.5 mm off the gap's
-  0.5 + ##I0 o----o I1##  centre line, so most corners bend the card against a wall (y_R = -+1.5 mm)
+  1.5 + ##I3 o----o I2##  the card's edge in the gap, near the floor; its hand up to 1.5 mm off the gap's
+  0.3 + ##I0 o----o I1##  centre line, so most corners bend the card against a wall (y_R = -+1.5 mm)
       +-------+--+-------> y_R
            -0.6 +0.6 mm
 
@@ -54,8 +54,9 @@ Why these numbers:
     line of the edge from the start point (sequencer.STRAIGHT_PHASES), so where it crosses the top face
     depends on both destinations: y ~ y_I + 0.16 (y_S - y_I). Only about 15% of the region is in the gap
     itself; with the start's spread, a few percent of random (start, insert) pairs enter cleanly: the two
-    phases have something to learn together. In depth, 0.5-4 mm above the floor: a straight slide from
-    higher up passes the head with the track above its window, and never reads.
+    phases have something to learn together. In depth, 0.3-1.5 mm above the floor: the head sees the track
+    at about the mean of the insert's and the slide's heights, and a swipe reads only with it within about
+    1 mm of the seated height (measured: of 14 completed Exp. 2 slides from 0.5-4 mm inserts, none read).
   * slide: the card's edge is held by the gap, so a hand off the centre line by a millimetre or two bends the
     card against a wall (the paper's Fig. 7 failure) and the stripe must still touch the head; below the floor
     (-1 mm) the card is driven into it, above ~1.4 mm the track rides out of the head's window. +-2 mm and

@@ -120,10 +120,13 @@ class MoveDurations:
     """Duration of each phase's one movement (s). The slide's ~0.1 m at a mean of 0.25 m/s is mid-range
     for a swipe reader (7.6-152 cm/s)."""
 
-    start: float = 1.0
+    start: float = 0.7  # to the start point, 10-15 cm out, in mid-air
     insert: float = 0.5
     slide: float = 0.4
-    back: float = 0.5  # a return to where a failed phase started
+    # A return to where a failed phase started (not stoppable: it retraces the way it came). Calibration swipes
+    # include returns; at 0.35 s their torques turned the background model's components so that a well-aimed
+    # swipe was flagged (measured, n = 8000), which 0.5 s does not.
+    back: float = 0.5
 
 
 @dc.dataclass
@@ -147,10 +150,10 @@ class AnchorsConfig:
     start_width: float = 0.026  # and across it
     end_offset: float = 0.010  # the card's centre beyond the entry (insert) and exit (slide) end
     insert_half_width: float = 1.5e-3  # the insert rectangle spans y_R in [-w, +w]
-    # The insert ends with the edge in the gap, 0.5-4 mm off the floor: a straight slide from higher passes the
-    # head with the track above its window (no read, ever), and from above the top face it lands on a wall top.
-    insert_z_low: float = 0.5e-3
-    insert_z_high: float = 4.0e-3
+    # The insert ends with the edge in the gap, 0.3-1.5 mm off the floor: a straight slide from higher passes
+    # the head with the track above its window (anchors.py), and from above the top face it lands on a wall top.
+    insert_z_low: float = 0.3e-3
+    insert_z_high: float = 1.5e-3
     slide_half_width: float = 2.0e-3
     slide_z_low: float = -1.0e-3
     slide_z_high: float = 5.0e-3

@@ -23,9 +23,9 @@ from .planner import MoveOutcome, SequencePlanner
 STRAIGHT_PHASES = ("insert", "slide")
 SEQUENCER_PERIOD = 0.02  # s: decisions happen at move boundaries; the detector's stop is immediate anyway
 SETTLE = 0.05  # s at rest after each move before the next decision (as during calibration)
-# After an emergency stop the arm brakes onto the held position; the next move waits until it has, or the
-# braking torques (outside anything seen in free space) would stop that move too.
-STOP_SETTLE = 0.2  # s
+# After an emergency stop the arm brakes onto the held position (kp 2500/s^2: about 0.1 s). The next move is
+# always a return, which the detector does not stop, so it need not wait for the braking torques to die out.
+STOP_SETTLE = 0.1  # s
 
 
 class PlannerHandle:

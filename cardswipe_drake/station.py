@@ -9,7 +9,8 @@ Exported ports of the diagram:
            expected_torque (7, N m)        -- InverseDynamics(measured state, planned acceleration)
            external_torque_estimate (7)    -- measured - expected
            wam_state (14: q rad, v rad/s), desired_state (14), move_status (4),
-           contact_stats (5), damage (7), body_poses (abstract), contact_results (abstract),
+           contact_stats (5; with the contact monitor, the default), damage (7), body_poses (abstract),
+           contact_results (abstract),
            read (1), message (abstract str), reader_status (abstract)   -- with the reader oracle
            constrained (1)                                               -- with a detector
 """
@@ -71,10 +72,13 @@ class Station:
 
 def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initial=None,
                   detector=None, detector_signal: Optional[str] = None, with_reader_oracle: bool = True,
-                  with_sequencer: bool = False, contact_visualization: bool = False) -> Station:
+                  with_sequencer: bool = False, contact_visualization: bool = False,
+                  with_contact_monitor: bool = True) -> Station:
     """The paper's setup as a Diagram. `detector`: an optional detector.BackgroundModel; when given, a
     ConstraintDetector watches `detector_signal` ("measured" or "residual"; default: the signal the model was
-    calibrated on) and stops moves it finds constrained."""
+    calibrated on) and stops moves it finds constrained. `with_contact_monitor=False` leaves out the contact
+    statistics (and their port and log), which only observers read: the experiment runner does, since the
+    monitor's Python loop over the contact surfaces costs about an eighth of a step (scripts/bench_trial.py)."""
     builder = DiagramBuilder()
 
     # Plant and scene graph: 2 ms (the WAM's 500 Hz), SAP, hydroelastic with point-contact fallback.
@@ -138,13 +142,15 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
             workcell.X_WR, card.segments))
         builder.Connect(plant.get_body_poses_output_port(), oracle.GetInputPort("body_poses"))
         systems["reader"] = oracle
-    contacts = builder.AddNamedSystem("contact_monitor", ContactMonitor(scenario.time_step))
-    builder.Connect(plant.get_contact_results_output_port(), contacts.GetInputPort("contact_results"))
+    if with_contact_monitor:
+        contacts = builder.AddNamedSystem("contact_monitor", ContactMonitor(scenario.time_step))
+        builder.Connect(plant.get_contact_results_output_port(), contacts.GetInputPort("contact_results"))
+        systems["contact_monitor"] = contacts
     damage = builder.AddNamedSystem("damage_monitor", DamageMonitor(card, scenario, workcell.X_WR, plant,
                                                                     DAMAGE_PERIOD))
     builder.Connect(plant.get_state_output_port(card.instance), damage.GetInputPort("card_state"))
     builder.Connect(plant.get_body_poses_output_port(), damage.GetInputPort("body_poses"))
-    systems.update(contact_monitor=contacts, damage_monitor=damage)
+    systems["damage_monitor"] = damage
     if with_sequencer:
         from .sequencer import KnnSequencer
         if not with_reader_oracle:
@@ -161,11 +167,12 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         systems["sequencer"] = sequencer
 
     # Logs at the WAM's 500 Hz (VectorLogSink is C++: almost free).
-    systems["loggers"] = {name: LogVectorOutput(port, builder, scenario.time_step) for name, port in (
-        ("measured_torque", torques.measured), ("expected_torque", torques.expected),
-        ("external_torque_estimate", torques.external), ("wam_state", wam_state),
-        ("desired_state", moves.GetOutputPort("desired_state")),
-        ("contact_stats", contacts.GetOutputPort("contact_stats")))}
+    logged = [("measured_torque", torques.measured), ("expected_torque", torques.expected),
+              ("external_torque_estimate", torques.external), ("wam_state", wam_state),
+              ("desired_state", moves.GetOutputPort("desired_state"))]
+    if with_contact_monitor:
+        logged.append(("contact_stats", contacts.GetOutputPort("contact_stats")))
+    systems["loggers"] = {name: LogVectorOutput(port, builder, scenario.time_step) for name, port in logged}
 
     # Visualisation.
     if meshcat is not None:
@@ -184,7 +191,8 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     builder.ExportOutput(wam_state, "wam_state")
     builder.ExportOutput(moves.GetOutputPort("desired_state"), "desired_state")
     builder.ExportOutput(moves.GetOutputPort("move_status"), "move_status")
-    builder.ExportOutput(contacts.GetOutputPort("contact_stats"), "contact_stats")
+    if with_contact_monitor:
+        builder.ExportOutput(contacts.GetOutputPort("contact_stats"), "contact_stats")
     builder.ExportOutput(damage.GetOutputPort("damage"), "damage")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")

@@ -4,7 +4,8 @@
 the runner it returns builds (and caches) one station per detector setting and slide direction, and runs each
 trial from rest at the experiment's start configuration, with the condition's k-NN memory.
 
-options: {"detector_model": path of a BackgroundModel .npz (required for conditions with the detector)}.
+options: {"detector_model": path of a BackgroundModel .npz (required for conditions with the detector),
+          "contact_monitor": False (default) or True: the station's contact statistics, which no trial reads}.
 """
 
 from typing import Dict, Optional, Tuple
@@ -19,8 +20,9 @@ from .scenario import Scenario, validate
 class PhysicsTrialRunner:
     """Runs trials of any condition; see experiments.TrialRunner for the contract."""
 
-    def __init__(self, scenario: Scenario, detector_model: Optional[str] = None):
+    def __init__(self, scenario: Scenario, detector_model: Optional[str] = None, contact_monitor: bool = False):
         self._scenario = scenario
+        self._contact_monitor = bool(contact_monitor)
         self._detector_path = detector_model
         self._detector = None
         self._stations: Dict[Tuple[bool, str, bool], object] = {}
@@ -36,7 +38,8 @@ class PhysicsTrialRunner:
             if record:
                 from .visualization import start_meshcat
                 meshcat = start_meshcat()
-            station = build_station(self._scenario, meshcat=meshcat, detector=detector, with_sequencer=True)
+            station = build_station(self._scenario, meshcat=meshcat, detector=detector, with_sequencer=True,
+                                    with_contact_monitor=self._contact_monitor)
             anchors = compute_anchors(station, direction)
             self._stations[key] = (station, anchors, {})
         return self._stations[key]
