@@ -44,8 +44,9 @@ def calibration_moves(station, rng: np.random.Generator, count: int):
     the start configuration; and the Exp. 1 slide from the top of the gap and back."""
     from .anchors import compute_anchors
     from .learner import sample_candidates
-    from .sequencer import start_configuration
+    from .sequencer import STRAIGHT_PHASES, start_configuration
     d = station.scenario.sequencer.move_duration
+    straight = {phase: phase in STRAIGHT_PHASES for phase in ("start", "insert", "slide")}
     moves = []
     directions = ("down", "up")
     regions = {direction: compute_anchors(station, direction) for direction in directions}
@@ -58,11 +59,13 @@ def calibration_moves(station, rng: np.random.Generator, count: int):
         anchors, (exp2_home, exp1_home) = regions[direction], homes[direction]
         start, insert, slide = (sample_candidates(anchors.phases[p], n=1, rng=rng)[0]
                                 for p in ("start", "insert", "slide"))
-        moves += [(exp2_home, d.start, False), (start, d.start, False), (insert, d.insert, True),
-                  (slide, d.slide, True), (insert, d.back, True), (start, d.back, True), (exp2_home, d.back, False),
-                  (exp1_home, d.start, False),
-                  (sample_candidates(anchors.phases["slide"], n=1, rng=rng)[0], d.slide, True),
-                  (exp1_home, d.back, True)]
+        # A move, or the return that undoes it, is straight iff its phase is (sequencer.STRAIGHT_PHASES).
+        moves += [(exp2_home, d.start, False), (start, d.start, straight["start"]),
+                  (insert, d.insert, straight["insert"]), (slide, d.slide, straight["slide"]),
+                  (insert, d.back, straight["slide"]), (start, d.back, straight["insert"]),
+                  (exp2_home, d.back, straight["start"]), (exp1_home, d.start, False),
+                  (sample_candidates(anchors.phases["slide"], n=1, rng=rng)[0], d.slide, straight["slide"]),
+                  (exp1_home, d.back, straight["slide"])]
         cycle += 1
     return moves[:count]
 

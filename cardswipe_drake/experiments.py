@@ -477,12 +477,23 @@ def _drain(queue, bars: _ProgressBars) -> None:
         bars.trial_done(key, success)
 
 
+def expected_cost(condition: Condition) -> tuple:
+    """A sort key, larger = longer to run: Exp. 2 before Exp. 1, without learning before with it (a robot that
+    has learned reaches the reader in three moves), with the detector before without (stops and retries). In
+    the 100-trial reproduction the two Exp. 2 no-learning conditions took 12 min each and Exp. 1 without the
+    detector about a minute."""
+    return (condition.experiment == 2, not condition.learning, condition.detector)
+
+
 def _run_tasks(tasks: Sequence[_ConditionTask], workers: int, bars: _ProgressBars) -> None:
     n_processes = min(workers, len(tasks))
     if n_processes <= 1:
         for task in tasks:
             _run_condition(task, bars.trial_done, lambda: False)
         return
+    # Longest first: the pool stays busy to the end instead of finishing on the two longest conditions, which
+    # the paper's order puts last. The order changes no result (each trial's seed is its own).
+    tasks = sorted(tasks, key=lambda task: expected_cost(task.condition), reverse=True)
     # spawn, not fork: the parent may hold Drake or BLAS threads, which fork does not copy.
     context = multiprocessing.get_context("spawn")
     queue, stop = context.Queue(), context.Event()

@@ -350,3 +350,13 @@ def test_bad_run_arguments_are_named(tmp_path, change, field):
     with pytest.raises(ExperimentError, match=field):
         run_conditions(progress=False, scenario_yaml=SCENARIO, **arguments)
     assert not (tmp_path / DB_FILENAME).exists()
+
+
+def test_a_pool_starts_the_costliest_conditions_first():
+    # The measured order of cost in the 100-trial run (README, Results): Exp. 2 without learning ~12 min each,
+    # Exp. 2 with learning ~5, Exp. 1 with the detector ~4, the rest ~1.
+    from cardswipe_drake.experiments import all_conditions, expected_cost
+    order = [c.key for c in sorted(all_conditions(), key=expected_cost, reverse=True)]
+    assert set(order[:2]) == {"exp2/top-down-no-learning", "exp2/bottom-up-no-learning"}
+    assert set(order[2:4]) == {"exp2/top-down", "exp2/bottom-up"}
+    assert order[4] == "exp1/detector"

@@ -106,3 +106,34 @@ def test_inserts_and_slides_move_the_card_edge_along_a_straight_line(phases, pha
     assert moving.sum() > 10, "the slide was sampled while under way"
     assert off_line.max() < 0.3e-3, f"the edge left the chord by {off_line.max() * 1e3:.2f} mm"
     assert np.linalg.norm(edges[-1] - b) < 0.5e-3, "and it ended at the destination's edge point"
+
+
+def _aimed_region(station, p_R, q_seed):
+    """Four identical anchors at the card-edge point p_R (in R): every candidate is that one destination."""
+    from cardswipe_drake.poses import card_pose_in_world, solve_card_pose
+    return np.tile(solve_card_pose(station, card_pose_in_world(station, np.asarray(p_R)), q_seed), (4, 1))
+
+
+@pytest.mark.parametrize("direction", ["down", "up"])
+def test_a_whole_sequence_aimed_at_the_gap_inserts_slides_and_reads(direction):
+    """Exp. 2's chain on the real physics with the detector on (a model calibrated the paper's way, n = 8000):
+    start straight out from the slot, insert into the gap's centre 0.5 mm off the floor, slide to the exit end
+    0.5 mm over the floor. Nothing is constrained, and the reader reads during the slide."""
+    from cardswipe_drake.calibration import calibrate
+    scenario = load_scenario()
+    model, _ = calibrate(scenario, samples=8000, progress=False)
+    station = build_station(scenario, detector=model, with_sequencer=True)
+    anchors = compute_anchors(station, direction)
+    r = scenario.reader
+    entry = (1.0 if direction == "down" else -1.0) * (r.body_length / 2 + scenario.anchors.end_offset)
+    points = {"start": [entry, 0.0, 0.11], "insert": [entry, 0.0, 0.5e-3], "slide": [-entry, 0.0, 0.5e-3]}
+    phases = ["start", "insert", "slide"]
+    regions = {p: _aimed_region(station, points[p], anchors.phases[p][0]) for p in phases}
+    q_start = start_configuration(station, phases, direction, anchors)
+    planner = SequencePlanner(phases, regions, q_start, learning=False, rng_seed=0, max_attempts=3,
+                              models=make_phase_models(phases, False))
+    run = run_sequence(station, planner, q_start)
+    result = run["result"]
+    assert [r.move.phase for r in result.moves] == phases, [(r.move.phase, r.outcome) for r in result.moves]
+    assert not any(r.outcome.constrained for r in result.moves), [(r.move.phase, r.outcome.constrained, r.outcome.read) for r in result.moves]
+    assert result.success and result.reason == "read", run["reader_reasons"]
