@@ -56,7 +56,7 @@ Why these numbers:
     itself; with the start's spread, a few percent of random (start, insert) pairs enter cleanly: the two
     phases have something to learn together. In depth, 0.3-1.5 mm above the floor: the head sees the track
     at about the mean of the insert's and the slide's heights, and a swipe reads only with it within about
-    1 mm of the seated height (measured: of 14 completed Exp. 2 slides from 0.5-4 mm inserts, none read).
+    1 mm of the seated height (measured: of the 8 slides that 19 Exp. 2 sequences completed from 0.5-4 mm inserts, none read).
   * slide: the card's edge is held by the gap, so a hand off the centre line by a millimetre or two bends the
     card against a wall (the paper's Fig. 7 failure) and the stripe must still touch the head; below the floor
     (-1 mm) the card is driven into it, above ~1.4 mm the track rides out of the head's window. +-2 mm and

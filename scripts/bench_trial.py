@@ -8,6 +8,7 @@ machine's load hits them alike; compare the ratios. CPU time is the process's (t
     python scripts/bench_trial.py                                   # the default variants, 3 trials each
     python scripts/bench_trial.py --conditions exp1/detector --trials 5 --json
     python scripts/bench_trial.py --variant "fast returns=sequencer.move_duration.back=0.3"
+    python scripts/bench_trial.py --profile 2    # where a trial's CPU goes (cProfile, Exp. 2 no learning)
 
 Needs a background model: --detector model.npz, or one is calibrated (n = --calibration-samples) first.
 """
@@ -49,6 +50,8 @@ def main(argv=None) -> int:
                    help="scenario overrides to time beside the default (repeatable)")
     p.add_argument("--no-contact-monitor-variant", action="store_true",
                    help="skip the variant that adds the station's contact monitor back")
+    p.add_argument("--profile", type=int, metavar="N",
+                   help="instead: cProfile N Exp. 2 no-learning trials (after one warm-up) and print the top 25")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
 
@@ -62,6 +65,8 @@ def main(argv=None) -> int:
     if not args.no_contact_monitor_variant:
         variants.append(("with contact monitor", [], {"contact_monitor": True}))
     variants += [(*parse_variant(v), {}) for v in args.variant]
+    if args.profile:
+        return profile_trials(detector, args.profile)
     runners = {name: make_runner(scenario_to_yaml(load_scenario(overrides=overrides)),
                                  {"detector_model": detector, **options})
                for name, overrides, options in variants}
@@ -92,6 +97,22 @@ def main(argv=None) -> int:
         for r in rows:
             print(f"{r['variant']:<28} {r['trials']:>6} {r['cpu_s']:>8} {r['sim_s']:>8} {r['cpu_per_trial_s']:>10} "
                   f"{r['realtime_factor']:>6} {r['cpu_vs_default']:>10}")
+    return 0
+
+
+def profile_trials(detector: str, n: int) -> int:
+    import cProfile
+    import pstats
+    runner = make_runner(scenario_to_yaml(load_scenario()), {"detector_model": detector})
+    condition = condition_by_key("exp2/top-down-no-learning")
+    run = lambda i: runner(condition, i, trial_seed(0, condition.key, i), make_models(condition), None)  # noqa
+    run(0)  # builds the station
+    profiler, start = cProfile.Profile(), time.process_time()
+    profiler.enable()
+    simulated = sum(run(i).sim_time_s for i in range(1, n + 1))
+    profiler.disable()
+    print(f"{n} trials: {simulated:.1f} s simulated in {time.process_time() - start:.1f} s of CPU")
+    pstats.Stats(profiler).sort_stats("tottime").print_stats(25)
     return 0
 
 
