@@ -433,8 +433,12 @@ def _init_worker(queue, stop_event) -> None:
 
 
 def _condition_worker(task: _ConditionTask) -> int:
-    return _run_condition(task, lambda key, success: _WORKER_QUEUE.put((key, success)),
-                          _WORKER_STOP.is_set)
+    ran = _run_condition(task, lambda key, success: _WORKER_QUEUE.put((key, success)), _WORKER_STOP.is_set)
+    if not _parent_alive():
+        # The pool's worker loop would wait for its dead parent's next task forever (measured: orphans of a
+        # killed run idled for 45 min until killed by hand).
+        os._exit(0)
+    return ran
 
 
 # --- progress ------------------------------------------------------------------------------------

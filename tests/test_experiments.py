@@ -14,6 +14,7 @@ import sqlite3
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +51,7 @@ class FakeReaderRunner:
         self.fail_at = [tuple(item) for item in options.get("fail_at", [])]
         self.drop_moves = bool(options.get("drop_moves", False))
         self.n_candidates = int(options.get("n_candidates", 64))
+        self.trial_sleep = float(options.get("trial_sleep", 0.0))  # s per trial: time to kill a run mid-way
         kill = os.environ.get(KILL_ENV)
         self.kill_at = None if kill is None else (kill.rpartition(":")[0],
                                                   int(kill.rpartition(":")[2]))
@@ -79,6 +81,7 @@ class FakeReaderRunner:
         return MoveOutcome(read=bool(abs(v - target) < 0.3 and inserted and rng.random() < 0.95))
 
     def __call__(self, condition, trial_index, seed, models, record_html):
+        time.sleep(self.trial_sleep)
         phases = list(condition.phases)
         planner = SequencePlanner(phases, self.anchors(phases), np.zeros(3), condition.learning,
                                   rng_seed=seed, max_attempts=20, models=models,
@@ -360,3 +363,58 @@ def test_a_pool_starts_the_costliest_conditions_first():
     assert set(order[:2]) == {"exp2/top-down-no-learning", "exp2/bottom-up-no-learning"}
     assert set(order[2:4]) == {"exp2/top-down", "exp2/bottom-up"}
     assert order[4] == "exp1/detector"
+
+
+def _stored_count(out_dir):
+    connection = sqlite3.connect(Path(out_dir) / DB_FILENAME)
+    try:
+        return connection.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
+    finally:
+        connection.close()
+
+
+def _processes_with(marker: str) -> list:
+    """PIDs of live processes whose environment holds `marker` (Linux /proc; the pool's workers inherit it)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if marker.encode() in (entry / "environ").read_bytes():
+                    found.append(int(entry.name))
+            except OSError:
+                continue  # gone, or not ours to read
+    return found
+
+
+def test_a_terminated_pool_run_stops_its_workers_and_resumes(tmp_path):
+    """SIGTERM (what `kill` and CI timeouts send) to a run on a pool: the workers store nothing more after
+    their trial in flight, and exit, instead of lingering as orphans beside a later --resume."""
+    out = tmp_path / "terminated"
+    marker = f"CARDSWIPE_TEST_RUN={os.getpid()}-{time.monotonic_ns()}"
+    options = {"trial_sleep": 0.3}
+    script = textwrap.dedent(f"""
+        import {__name__} as t
+        from cardswipe_drake.experiments import CONDITIONS
+        t.run({str(out)!r}, [CONDITIONS["exp1/both"], CONDITIONS["exp2/top-down"]], trials=40, workers=2,
+              options={options!r})
+    """)
+    here = Path(__file__).resolve().parent
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here), os.environ.get("PYTHONPATH", "")]),
+           marker.partition("=")[0]: marker.partition("=")[2]}
+    process = subprocess.Popen([sys.executable, "-c", script], env=env, cwd=here,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not ((out / DB_FILENAME).exists() and _stored_count(out) >= 4):
+        assert time.monotonic() < deadline and process.poll() is None, "the run did not get going"
+        time.sleep(0.1)
+    process.terminate()
+    process.wait(timeout=30)
+    time.sleep(1.0)  # any worker still alive finishes its trial in flight within 0.3 s and would store it
+    stopped_at = _stored_count(out)
+    time.sleep(2.0)
+    assert _stored_count(out) == stopped_at, "orphaned workers went on storing trials"
+    assert stopped_at < 80
+    assert _processes_with(marker) == [], "the pool's workers outlived the run"
+    run(out, [CONDITIONS["exp1/both"], CONDITIONS["exp2/top-down"]], trials=40, workers=2, resume=True,
+        options=options)
+    assert _stored_count(out) == 80
