@@ -22,50 +22,38 @@ Bottom-up (``"up"``): the mirror image in x_R, the card in the same orientation.
       ^
   116 +                o-------------------------o  start S: start_distance [125 mm] out from the board,
       :                                               x_R = +55 +- start_length/2 [45], y_R +- 13 (not drawn)
-   18 +       +=====================+ - - - - - -  top face (z_R = depth)
-      |       |   slot, head at 0   |
-    5 +   o   |                     |               slide Z, upper corners: slide_z_high [5]
-  1.5 +   |   |                     |       o       insert I, upper corners: insert_z_high [1.5]
-  0.3 +   |   |                     |       o       insert I, lower corners: insert_z_low [0.3]
-    0 +---|---+---------------------+-----------    slot floor (a seated card's edge)
-   -1 +   o                                         slide Z, lower corners: slide_z_low [-1]: into the floor
-   -9 +=========================================    board (z_R = depth - body_height)
+   18 +   o   +=====================+       o       top face (z_R = depth): insert I and slide Z upper corners
+      |   |   |   slot, head at 0   |       |         [insert_z_high, slide_z_high: 18]
+    0 +---|---+---------------------+-------|---    slot floor (a seated card's edge)
+   -9 +===o=================================o====   board (z_R = depth - body_height): lower corners [-9]
          -55 -45         0         +45     +55   -> x_R [mm]: card centre end_offset [10] beyond each end
 
-  End view of the insert rectangle (x_R out of the page):
+  End view of the insert (or slide) rectangle, x_R out of the page: the end face of the reader.
 
      z_R
       ^
-   18 + ######|  |######  wall tops at |y_R| >= gap/2 [0.6 mm]
-      | ######|  |######
-  1.5 + ##I3 o----o I2##  the card's edge in the gap, near the floor; its hand up to 1.5 mm off the gap's
-  0.3 + ##I0 o----o I1##  centre line, so most corners bend the card against a wall (y_R = -+1.5 mm)
-      +-------+--+-------> y_R
-           -0.6 +0.6 mm
+   18 + I3 o######|  |######o I2   wall tops at |y_R| >= gap/2 [0.6 mm]; the corners at y_R = -+13 mm
+      |    ######|  |######         [insert_half_width, slide_half_width]
+    0 +    ######+--+######         slot floor
+   -9 + I0 o=================o I1   board
+      +----+-----+--+------+----> y_R
+         -13  -0.6 +0.6   +13 mm
 
-Why these numbers:
+Why these numbers (the paper's text, §V; the narrow reading of sessions 1-2 is scenarios/narrow-anchors.yaml):
+  * insert and slide: "the card was about 1 cm away from the four corners of the two opposite sides of the card
+    reader". The corners of the reader's end face (26 x 27 mm) span the regions, so almost all of them put the
+    card's edge outside the 1.2 mm gap: on a wall top, on the board, or bent across a wall (Fig. 7's failure).
+    What the robot can learn is where in that face the gap is: a 0.76 mm card fits a 1.2 mm gap with
+    +-0.22 mm to spare. The insert is a straight line of the edge from the start point
+    (sequencer.STRAIGHT_PHASES); where it crosses the top face depends on both destinations.
   * x: the card's centre 1 cm OUTSIDE each end. At the insert the card's bottom edge is then in the slot over
     the 33 mm from x_R = 12 mm to the end, and the head (x_R = 0) is 12 mm short of the card's leading corner,
     so the swipe starts before the encoded region (a pass that begins inside it can never read, reader.py).
     At the slide's end the whole card has passed the head (its trailing corner 12 mm past it) while 33 mm of
     its edge is still in the gap. One centimetre inside the ends instead would put the head 0.4 mm inside the
     encoded region at the insert: no read, ever.
-  * insert, across the gap: a 0.76 mm card fits a 1.2 mm gap with +-0.22 mm to spare. The insert is a straight
-    line of the edge from the start point (sequencer.STRAIGHT_PHASES), so where it crosses the top face
-    depends on both destinations: y ~ y_I + 0.16 (y_S - y_I). Only about 15% of the region is in the gap
-    itself; with the start's spread, a few percent of random (start, insert) pairs enter cleanly: the two
-    phases have something to learn together. In depth, 0.3-1.5 mm above the floor: the head sees the track
-    at about the mean of the insert's and the slide's heights, and a swipe reads only with it within about
-    1 mm of the seated height (measured: of the 8 slides that 19 Exp. 2 sequences completed from 0.5-4 mm inserts, none read).
-  * slide: the card's edge is held by the gap, so a hand off the centre line by a millimetre or two bends the
-    card against a wall (the paper's Fig. 7 failure) and the stripe must still touch the head; below the floor
-    (-1 mm) the card is driven into it, above ~1.4 mm the track rides out of the head's window. +-2 mm and
-    -1..+5 mm hold successes and all three kinds of failure.
   * start: the reader's face (90 x 26 mm) 12.5 cm out from the board, centred straight out from the insert
-    region, so the insert move comes mostly along -z_R. A start dy across the slot from the insert point
-    crosses the top face about dy (depth - z_insert) / (z_start - z_insert) ~ 0.15 dy off the gap's centre line
-    on a joint-space move (its path is nearly straight in R), so only starts within ~1.5 mm of the insert
-    point's y_R enter the gap cleanly: the start phase has something to learn too.
+    region, so the insert move comes mostly along -z_R.
 """
 
 from __future__ import annotations

@@ -35,6 +35,15 @@ PAPER_TRIALS = {
     "exp2": {"top-down": 100, "bottom-up": 100, "top-down-no-learning": 100,
              "bottom-up-no-learning": 100},
 }
+# What the paper says of damage (§VI-A): without the detector and without learning the card was bent and forced
+# out of the gap every time; with learning but no detector, several reads came before it was bent out, and then
+# learning kept it in; the detector kept it in the gap. Exp. 2 ran with the detector on throughout.
+PAPER_DAMAGE = {
+    "exp1": {"neither": "every time (3/3)", "learning": "early, then none", "detector": "never",
+             "both": "never"},
+    "exp2": {"top-down": "never", "bottom-up": "never", "top-down-no-learning": "never",
+             "bottom-up-no-learning": "never"},
+}
 PAPER_LABELS = {
     "exp1": {"neither": "neither", "learning": "learning only", "detector": "detector only",
              "both": "learning + detector"},
@@ -112,6 +121,12 @@ class ConditionSummary:
     wall_time_s: float
     sim_time_s: float
     seeds: tuple
+    first_read: Optional[int] = None  # trial index of the first successful sequence (None: no read)
+    damaged_first_half: int = 0  # damaged trials in the first half of the run (by trial index)
+
+    @property
+    def damage_rate(self) -> float:
+        return self.damaged / self.n
 
     @property
     def rate(self) -> float:
@@ -140,7 +155,9 @@ def summarize(store: TrialStore) -> dict[str, ConditionSummary]:
             mean_detector_firings=float(np.mean([t.detector_firings for t in trials])),
             wall_time_s=float(sum(t.wall_time_s or 0.0 for t in trials)),
             sim_time_s=float(sum(t.sim_time_s or 0.0 for t in trials)),
-            seeds=tuple(t.seed for t in trials))
+            seeds=tuple(t.seed for t in trials),
+            first_read=min((t.trial_index for t in trials if t.success), default=None),
+            damaged_first_half=sum(t.damaged for t in trials if t.trial_index < (len(trials) + 1) // 2))
     return summaries
 
 
@@ -277,8 +294,9 @@ def compact_ranges(values: Sequence[int]) -> str:
 def _results_table(summaries: Mapping[str, ConditionSummary]) -> list[str]:
     lines = [
         "| experiment | condition | paper rate | simulation k/n | simulation rate | "
-        "95 % Wilson CI | paper in CI | damaged | bound hits | mean moves | mean detector firings |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "95 % Wilson CI | paper in CI | first read | damaged (first half) | paper's damage | bound hits | "
+        "mean moves | mean detector firings |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for condition, s in summaries.items():
         parsed = split_condition(condition)
@@ -288,11 +306,14 @@ def _results_table(summaries: Mapping[str, ConditionSummary]) -> list[str]:
             paper_rate = PAPER_RESULTS[experiment][key]
             paper = f"{paper_rate:.2f} (n={PAPER_TRIALS[experiment][key]})"
             inside = "yes" if low <= paper_rate <= high else "no"
+            paper_damage = PAPER_DAMAGE[experiment][key]
         else:
-            experiment, key, paper, inside = "-", condition, "-", "-"
+            experiment, key, paper, inside, paper_damage = "-", condition, "-", "-", "-"
+        first_read = "none" if s.first_read is None else str(s.first_read)
         lines.append(
             f"| {experiment} | {key} | {paper} | {s.k}/{s.n} | {s.rate:.2f} | "
-            f"[{low:.3f}, {high:.3f}] | {inside} | {s.damaged} | {s.bound_hits} | "
+            f"[{low:.3f}, {high:.3f}] | {inside} | {first_read} | {s.damaged} ({s.damaged_first_half}) | "
+            f"{paper_damage} | {s.bound_hits} | "
             f"{s.mean_moves:.1f} | {s.mean_detector_firings:.1f} |")
     return lines
 

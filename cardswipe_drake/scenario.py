@@ -149,14 +149,16 @@ class AnchorsConfig:
     start_length: float = 0.090  # its extent along the slot: the reader's face
     start_width: float = 0.026  # and across it
     end_offset: float = 0.010  # the card's centre beyond the entry (insert) and exit (slide) end
-    insert_half_width: float = 1.5e-3  # the insert rectangle spans y_R in [-w, +w]
-    # The insert ends with the edge in the gap, 0.3-1.5 mm off the floor: a straight slide from higher passes
-    # the head with the track above its window (anchors.py), and from above the top face it lands on a wall top.
-    insert_z_low: float = 0.3e-3
-    insert_z_high: float = 1.5e-3
-    slide_half_width: float = 2.0e-3
-    slide_z_low: float = -1.0e-3
-    slide_z_high: float = 5.0e-3
+    # Insert and slide: the paper's "about 1 cm away from the four corners of the two opposite sides of the card
+    # reader". The default reader's end face is 26 mm across (body_width) and 27 mm high, from the board
+    # (depth - body_height = -9 mm) to the top face (depth = 18 mm), so each region spans that face. The narrow
+    # reading of earlier sessions (the edge within 1.5-2 mm of the gap) is scenarios/narrow-anchors.yaml.
+    insert_half_width: float = 13.0e-3  # the insert rectangle spans y_R in [-w, +w]
+    insert_z_low: float = -9.0e-3
+    insert_z_high: float = 18.0e-3
+    slide_half_width: float = 13.0e-3
+    slide_z_low: float = -9.0e-3
+    slide_z_high: float = 18.0e-3
 
 
 @dc.dataclass

@@ -75,10 +75,12 @@ def test_targets_sit_where_the_reader_and_the_card_say(station):
         np.testing.assert_allclose(t["start"][:, 2], g.start_distance - (r.body_height - r.depth))
         np.testing.assert_allclose(np.ptp(t["start"][:, :2], axis=0), [r.body_length, r.body_width])
         np.testing.assert_allclose(t["start"][:, 0].mean(), t["insert"][0, 0])
-        # The insert rectangle: the card's edge in the gap, in its bottom quarter (so that a straight slide from
-        # it can pass the head with the track in the window), and wider than the gap.
-        assert 0.0 < t["insert"][:, 2].min() < t["insert"][:, 2].max() < r.depth / 4
-        assert np.abs(t["insert"][:, 1]).max() > r.gap / 2 + station.scenario.card.thickness / 2
+        # Insert and slide (the paper: "about 1 cm away from the four corners of the two opposite sides"): the
+        # rectangles are the reader's end face, from the board to the top face and wall to wall.
+        for phase in ("insert", "slide"):
+            np.testing.assert_allclose(t[phase][:, 2].min(), r.depth - r.body_height, atol=1e-9)
+            np.testing.assert_allclose(t[phase][:, 2].max(), r.depth, atol=1e-9)
+            np.testing.assert_allclose(np.abs(t[phase][:, 1]), r.body_width / 2, atol=1e-9)
         # Cyclic order: consecutive corners (and the last and the first) differ along one axis only.
         for phase in PHASES:
             sides = np.diff(np.vstack([t[phase], t[phase][:1]]), axis=0)
@@ -144,12 +146,13 @@ def test_candidates_land_in_the_rectangles_and_insert_candidates_straddle_the_ga
     rng = np.random.default_rng(11)
     context = station.plant.CreateDefaultContext()
     for phase in PHASES:
-        q = sample_candidates(a.phases[phase], 150, rng)
+        # The planner's 1000 candidates: with regions the size of the reader's end face, only about 1% of them
+        # put the card's edge where it fits the gap, so fewer samples would see none.
+        q = sample_candidates(a.phases[phase], 1000, rng)
         p = np.array([card_edge_in_reader(station, qi, context) for qi in q])
         lo, hi = a.points_R[phase].min(axis=0), a.points_R[phase].max(axis=0)
-        # Joint-space interpolation is not Cartesian: a few mm of slack on the big start rectangle, 1 mm on the
-        # small ones.
-        slack = 5e-3 if phase == "start" else 1e-3
+        # Joint-space interpolation is not Cartesian: a few mm of slack on the big rectangles.
+        slack = 5e-3 if phase == "start" else 2e-3
         assert np.all(p >= lo - slack) and np.all(p <= hi + slack), (phase, p.min(0) - lo, p.max(0) - hi)
         # The samples fill the rectangle rather than bunching: they reach into each quarter of it.
         spanned = [i for i in range(3) if hi[i] - lo[i] > 1e-9]
@@ -157,17 +160,20 @@ def test_candidates_land_in_the_rectangles_and_insert_candidates_straddle_the_ga
         centre = (lo + hi) / 2
         quarters = {tuple(np.sign(pi[spanned] - centre[spanned])) for pi in p}
         assert len(quarters) == 4, phase
+        clearance = r.gap / 2 - card.thickness / 2
         if phase == "insert":
-            clearance = r.gap / 2 - card.thickness / 2
-            in_gap = (np.abs(p[:, 1]) < clearance) & (p[:, 2] < r.depth)
+            # Ending in the gap (within the card's clearance, below the top face, above the floor) is rare but
+            # possible: about the ratio of the gap's clearance box to the end face, area for area.
+            in_gap = (np.abs(p[:, 1]) < clearance) & (p[:, 2] < r.depth) & (p[:, 2] > 0.0)
+            area_ratio = (2 * clearance * r.depth) / (r.body_width * r.body_height)
             bent_into_a_wall = np.abs(p[:, 1]) > r.gap / 2 + card.thickness / 2
-            assert in_gap.sum() >= 5 and bent_into_a_wall.sum() >= 20 and np.all(p[:, 2] < r.depth), \
-                (in_gap.sum(), bent_into_a_wall.sum())
+            assert 0.2 * area_ratio < in_gap.mean() < 5 * area_ratio, (in_gap.sum(), area_ratio)
+            assert bent_into_a_wall.mean() > 0.9
         if phase == "slide":
             along_floor = (np.abs(p[:, 1]) < r.gap / 2) & (np.abs(p[:, 2]) < r.head_window)
             into_wall = np.abs(p[:, 1]) > r.gap / 2
             lifted = p[:, 2] > r.head_window
-            assert along_floor.sum() >= 3 and into_wall.sum() >= 20 and lifted.sum() >= 20
+            assert along_floor.sum() >= 1 and into_wall.mean() > 0.9 and lifted.sum() >= 200
 
 
 def test_bad_inputs_are_named(station):

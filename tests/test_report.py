@@ -110,10 +110,11 @@ def test_report_is_built_from_the_store(tmp_path):
         summaries = summarize(store)
     text = path.read_text(encoding="utf-8")
     low, high = wilson_by_quadratic(7, 10)
-    assert (f"| exp1 | both | 0.93 (n=100) | 7/10 | 0.70 | [{low:.3f}, {high:.3f}] | no | 1 | 0 |"
+    # first read at trial 0; one damaged trial (index 8, so none in the first half); the paper's: never
+    assert (f"| exp1 | both | 0.93 (n=100) | 7/10 | 0.70 | [{low:.3f}, {high:.3f}] | no | 0 | 1 (0) | never | 0 |"
             in text)
     low, high = wilson_by_quadratic(3, 4)
-    assert f"| exp2 | top-down | 0.85 (n=100) | 3/4 | 0.75 | [{low:.3f}, {high:.3f}] | yes | 0 | 2 |" \
+    assert f"| exp2 | top-down | 0.85 (n=100) | 3/4 | 0.75 | [{low:.3f}, {high:.3f}] | yes | 1 | 0 (0) | never | 2 |" \
         in text
     assert "| - | pilot | - | 1/2 |" in text
     assert "exp1/both: 10 trials, seeds 1000–1009" in text
@@ -125,6 +126,22 @@ def test_report_is_built_from_the_store(tmp_path):
         assert_png(tmp_path / "report" / name)
     assert list(summaries) == ["exp1/both", "exp2/top-down", "pilot"]
     assert summaries["exp1/both"].k == 7 and summaries["exp1/both"].damaged == 1
+    assert summaries["exp1/both"].first_read == 0 and summaries["exp2/top-down"].first_read == 1
+    assert summaries["pilot"].first_read == 0
+
+
+def test_damage_by_half_and_no_read_are_reported(tmp_path):
+    with TrialStore(tmp_path / DB_FILENAME) as store:
+        fill_store(store, "exp1/learning", [False] * 3 + [True] * 3, 0, damaged={0, 1, 4})
+        fill_store(store, "exp1/neither", [False] * 3, 10, damaged={0, 1, 2})
+        summaries = summarize(store)
+        text = write_report(store, tmp_path).read_text(encoding="utf-8")
+    learning, neither = summaries["exp1/learning"], summaries["exp1/neither"]
+    assert (learning.damaged, learning.damaged_first_half, learning.first_read) == (3, 2, 3)
+    assert (neither.damaged, neither.damaged_first_half, neither.first_read) == (3, 2, None)
+    assert neither.damage_rate == 1.0
+    row = next(line for line in text.splitlines() if "| neither |" in line)
+    assert "| none | 3 (2) | every time (3/3) |" in row
 
 
 def test_paper_rate_outside_the_interval_is_flagged(tmp_path):
