@@ -137,3 +137,34 @@ def test_a_whole_sequence_aimed_at_the_gap_inserts_slides_and_reads(direction):
     assert [r.move.phase for r in result.moves] == phases, [(r.move.phase, r.outcome) for r in result.moves]
     assert not any(r.outcome.constrained for r in result.moves), [(r.move.phase, r.outcome.constrained, r.outcome.read) for r in result.moves]
     assert result.success and result.reason == "read", run["reader_reasons"]
+
+
+def test_a_damaged_trial_fails_and_the_next_trial_starts_from_a_fresh_flat_card():
+    """Exp. 1 without the detector (paper §VI-A): a slide to a corner of the paper's slide region, 11.5 mm across
+    the gap, bends the card and forces it out, and the experimenter's damage flag ends the sequence as a failure.
+    The next trial on the same station (as a pool worker runs them) starts from a fresh, flat card, so a slide
+    aimed along the gap's centre line reads."""
+    scenario = load_scenario()
+    station = build_station(scenario, with_sequencer=True, with_contact_monitor=False)
+    anchors = compute_anchors(station, "down")
+    r = scenario.reader
+    exit_x = -(r.body_length / 2 + scenario.anchors.end_offset)
+    phases = ["slide"]
+    q_start = start_configuration(station, phases, "down", anchors)
+
+    def run(p_R):
+        region = {"slide": _aimed_region(station, p_R, anchors.phases["slide"][0])}
+        planner = SequencePlanner(phases, region, q_start, learning=False, rng_seed=0, max_attempts=3,
+                                  models=make_phase_models(phases, False))
+        return run_sequence(station, planner, q_start)
+
+    bent = run([exit_x, -11.5e-3, 1.7e-3])
+    assert bent["result"].damaged and not bent["result"].success and bent["result"].reason == "damaged"
+    assert bent["card_left_gap"] or bent["max_bend_deg"] > scenario.damage.max_bend_deg, bent["max_bend_deg"]
+    assert len(bent["result"].moves) == 1, "the experimenter interrupts: no retry after damage"
+
+    fresh = run([exit_x, 0.0, 0.5e-3])
+    # The damage monitor's largest bend covers the whole run from t = 0: a card still bent from the last trial
+    # (or a latched damage flag) would show here.
+    assert not fresh["card_left_gap"] and fresh["max_bend_deg"] < scenario.damage.forced_out_bend_deg
+    assert fresh["result"].success and fresh["result"].reason == "read", fresh["reader_reasons"]
