@@ -123,6 +123,10 @@ class ConditionSummary:
     seeds: tuple
     first_read: Optional[int] = None  # trial index of the first successful sequence (None: no read)
     damaged_first_half: int = 0  # damaged trials in the first half of the run (by trial index)
+    # Trial index of the first damaged trial (None: none). The paper's "neither" ran until the experimenter
+    # interrupted it (§VI-A: "attempted three times and each time the robot eventually bent ... the card"), so
+    # the number of trials before the first damage is what its three attempts measured.
+    first_damage: Optional[int] = None
 
     @property
     def damage_rate(self) -> float:
@@ -157,7 +161,8 @@ def summarize(store: TrialStore) -> dict[str, ConditionSummary]:
             sim_time_s=float(sum(t.sim_time_s or 0.0 for t in trials)),
             seeds=tuple(t.seed for t in trials),
             first_read=min((t.trial_index for t in trials if t.success), default=None),
-            damaged_first_half=sum(t.damaged for t in trials if t.trial_index < (len(trials) + 1) // 2))
+            damaged_first_half=sum(t.damaged for t in trials if t.trial_index < (len(trials) + 1) // 2),
+            first_damage=min((t.trial_index for t in trials if t.damaged), default=None))
     return summaries
 
 
@@ -294,9 +299,9 @@ def compact_ranges(values: Sequence[int]) -> str:
 def _results_table(summaries: Mapping[str, ConditionSummary]) -> list[str]:
     lines = [
         "| experiment | condition | paper rate | simulation k/n | simulation rate | "
-        "95 % Wilson CI | paper in CI | first read | damaged (first half) | paper's damage | bound hits | "
-        "mean moves | mean detector firings |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "95 % Wilson CI | paper in CI | first read | damaged (first half) | first damage | paper's damage | "
+        "bound hits | mean moves | mean detector firings |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for condition, s in summaries.items():
         parsed = split_condition(condition)
@@ -310,10 +315,11 @@ def _results_table(summaries: Mapping[str, ConditionSummary]) -> list[str]:
         else:
             experiment, key, paper, inside, paper_damage = "-", condition, "-", "-", "-"
         first_read = "none" if s.first_read is None else str(s.first_read)
+        first_damage = "none" if s.first_damage is None else str(s.first_damage)
         lines.append(
             f"| {experiment} | {key} | {paper} | {s.k}/{s.n} | {s.rate:.2f} | "
             f"[{low:.3f}, {high:.3f}] | {inside} | {first_read} | {s.damaged} ({s.damaged_first_half}) | "
-            f"{paper_damage} | {s.bound_hits} | "
+            f"{first_damage} | {paper_damage} | {s.bound_hits} | "
             f"{s.mean_moves:.1f} | {s.mean_detector_firings:.1f} |")
     return lines
 

@@ -111,10 +111,10 @@ def test_report_is_built_from_the_store(tmp_path):
     text = path.read_text(encoding="utf-8")
     low, high = wilson_by_quadratic(7, 10)
     # first read at trial 0; one damaged trial (index 8, so none in the first half); the paper's: never
-    assert (f"| exp1 | both | 0.93 (n=100) | 7/10 | 0.70 | [{low:.3f}, {high:.3f}] | no | 0 | 1 (0) | never | 0 |"
+    assert (f"| exp1 | both | 0.93 (n=100) | 7/10 | 0.70 | [{low:.3f}, {high:.3f}] | no | 0 | 1 (0) | 8 | never | 0 |"
             in text)
     low, high = wilson_by_quadratic(3, 4)
-    assert f"| exp2 | top-down | 0.85 (n=100) | 3/4 | 0.75 | [{low:.3f}, {high:.3f}] | yes | 1 | 0 (0) | never | 2 |" \
+    assert f"| exp2 | top-down | 0.85 (n=100) | 3/4 | 0.75 | [{low:.3f}, {high:.3f}] | yes | 1 | 0 (0) | none | never | 2 |" \
         in text
     assert "| - | pilot | - | 1/2 |" in text
     assert "exp1/both: 10 trials, seeds 1000–1009" in text
@@ -141,7 +141,8 @@ def test_damage_by_half_and_no_read_are_reported(tmp_path):
     assert (neither.damaged, neither.damaged_first_half, neither.first_read) == (3, 2, None)
     assert neither.damage_rate == 1.0
     row = next(line for line in text.splitlines() if "| neither |" in line)
-    assert "| none | 3 (2) | every time (3/3) |" in row
+    assert "| none | 3 (2) | 0 | every time (3/3) |" in row
+    assert learning.first_damage == 0 and neither.first_damage == 0
 
 
 def test_paper_rate_outside_the_interval_is_flagged(tmp_path):
