@@ -10,12 +10,14 @@ and the allowed range instead of deep inside Drake.
 
 import dataclasses as dc
 import importlib.resources
-import math
+import re
 from pathlib import Path
 from typing import List, Optional
 
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+from .scenario_fields import FIELD_SPECS, FieldError, check_fields, check_value, describe_keys
 
 CARD_THICKNESS_ISO = 0.76e-3
 
@@ -177,18 +179,24 @@ class Scenario:
     anchors: AnchorsConfig = dc.field(default_factory=AnchorsConfig)
 
 
+# The classes whose source holds the fields' comments (`cardswipe scenario keys`).
+_SECTION_CLASSES = (Scenario, CardConfig, ReaderConfig, ControllerConfig, SensingConfig, DamageConfig,
+                    DetectorConfig, MoveDurations, SequencerConfig, AnchorsConfig)
+
+
 def default_scenario_path() -> Path:
     return Path(str(importlib.resources.files("cardswipe_drake") / "default_scenario.yaml"))
 
 
 def load_scenario(path: Optional[str | Path] = None, overrides: Optional[List[str]] = None) -> Scenario:
-    """The default scenario, then `path` on top, then each "dotted.key=value" override; validated."""
-    scenario = _load_yaml(Scenario, filename=str(default_scenario_path()), defaults=Scenario(), where="default")
+    """The default scenario, then `path` on top, then each "dotted.key=value" override; validated.
+    An empty file (or one of comments only) changes nothing."""
+    scenario = _load_document(default_scenario_path(), Scenario(), "default")
     if path is not None:
         path = Path(path)
         if not path.is_file():
             raise ScenarioError(f"scenario file {path}: no such file")
-        scenario = _load_yaml(Scenario, filename=str(path), defaults=scenario, where=str(path))
+        scenario = _load_document(path, scenario, f"file {path}")
     for override in overrides or []:
         scenario = apply_override(scenario, override)
     validate(scenario)
@@ -202,18 +210,22 @@ def apply_override(scenario: Scenario, override: str) -> Scenario:
         raise ScenarioError(f"override {override!r}: expected key=value, e.g. reader.gap=0.0015")
     parts = key.strip().split(".")
     _check_key_path(parts)
-    try:
-        parsed = yaml.safe_load(value) if value.strip() else None
-    except yaml.YAMLError as e:
-        raise ScenarioError(f"override {override!r}: value is not valid YAML ({e})") from None
+    where = f"--set {override}"
+    parsed = _parse_yaml(value, where) if value.strip() else None
     nested = parsed
     for part in reversed(parts):
         nested = {part: nested}
-    return _load_yaml(Scenario, data=yaml.safe_dump(nested), defaults=scenario, where=f"--set {override}")
+    _check_tree(nested, Scenario(), "", where)
+    return _load_yaml(Scenario, data=yaml.safe_dump(nested), defaults=scenario, where=where)
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
     return yaml_dump_typed(scenario)
+
+
+def scenario_keys() -> List[dict]:
+    """Every key of the packaged default scenario: key, type, default, unit, accepted values, comment."""
+    return describe_keys(load_scenario(), _SECTION_CLASSES)
 
 
 def _check_key_path(parts: List[str]) -> None:
@@ -226,12 +238,128 @@ def _check_key_path(parts: List[str]) -> None:
         node = getattr(node, part)
 
 
+class _DuplicateKey(Exception):
+    pass
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader (no tags execute), refusing a key given twice in one mapping: YAML keeps the last
+    one silently, and a file with `seed: 1` and then `seed: 2` means a mistake, not a choice."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise _DuplicateKey(f"key {key!r} appears twice in one mapping (line {key_node.start_mark.line + 1}); "
+                                    "give each key once")
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
+def _parse_yaml(text: str, where: str):
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader)
+    except _DuplicateKey as e:
+        raise ScenarioError(f"scenario {where}: {e}") from None
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"scenario {where}: not valid YAML ({e})") from None
+
+
+_PLAIN_KINDS = {list: "a list", dict: "a mapping", str: "a string", bool: "true or false", int: "a number",
+                float: "a number", type(None): "null (an empty value)"}
+
+
+def _plain_kind(value) -> str:
+    return _PLAIN_KINDS.get(type(value), "a value")
+
+
+def _load_document(path: Path, defaults: Scenario, where: str) -> Scenario:
+    """One scenario file over `defaults`: empty -> no changes; anything but a mapping of known keys with values
+    of the right kinds and ranges -> ScenarioError naming the key."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"scenario {where}: cannot be read ({e})") from None
+    data = _parse_yaml(text, where)
+    if data is None and yaml.compose(text) is None:
+        return defaults
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario {where}: the top level is {_plain_kind(data)}; expected a mapping of "
+                            "scenario keys (e.g. `seed: 1`), or an empty file for no changes")
+    _check_tree(data, Scenario(), "", where)
+    return _load_yaml(Scenario, data=text, defaults=defaults, where=where)
+
+
+def _check_tree(data: dict, node, prefix: str, where: str) -> None:
+    """The YAML mapping `data` against the dataclass `node`: known keys, a mapping for each section, and each
+    leaf of the right kind and in range (scenario_fields.FIELD_SPECS) before Drake sees it."""
+    names = [f.name for f in dc.fields(node)]
+    for key, value in data.items():
+        dotted = prefix + str(key)
+        if key not in names:
+            section = prefix[:-1] or "the scenario"
+            raise ScenarioError(f"scenario {where}: unknown key {dotted!r}: {section} has {names}")
+        default = getattr(node, key)
+        if dc.is_dataclass(default):
+            if not isinstance(value, dict):
+                keys = [f.name for f in dc.fields(default)]
+                raise ScenarioError(
+                    f"scenario {where}: {dotted} is a section, not a value (it is {_plain_kind(value)}); set one "
+                    f"of its keys {keys}, e.g. --set {dotted}.{keys[0]}=...")
+            _check_tree(value, default, dotted + ".", where)
+            continue
+        spec = FIELD_SPECS[dotted]
+        value = _as_drake_reads_it(value, default)
+        if not _same_kind(value, default):
+            shown = "" if value is None else f" ({value!r})"
+            raise ScenarioError(f"scenario {where}: {dotted} is {_plain_kind(value)}{shown}; expected "
+                                f"{spec.describe()}")
+        try:
+            check_value(dotted, value, spec)
+        except FieldError as e:
+            raise ScenarioError(f"scenario {where}: {e}") from None
+
+
+# YAML 1.2 numbers that PyYAML (YAML 1.1) reads as strings but Drake's parser reads as floats: 1e-3, nan, inf.
+_YAML12_FLOAT = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?$|^[-+]?\.?(nan|NaN|NAN|inf|Inf|INF)$")
+
+
+def _as_drake_reads_it(value, default):
+    """A string that Drake reads as a number for a float field (or a list of floats) becomes that number."""
+    if isinstance(default, float) and isinstance(value, str) and _YAML12_FLOAT.match(value.strip()):
+        return float(value.strip().replace(".nan", "nan").replace(".inf", "inf").replace(".NaN", "nan")
+                     .replace(".Inf", "inf").replace(".NAN", "nan").replace(".INF", "inf"))
+    if isinstance(default, list) and isinstance(value, list) and default and isinstance(default[0], float):
+        return [_as_drake_reads_it(v, default[0]) for v in value]
+    return value
+
+
+def _same_kind(value, default) -> bool:
+    """A YAML value can stand for a field whose default is `default` (an int for a float is fine)."""
+    if isinstance(default, bool) or isinstance(value, bool):
+        return isinstance(value, bool) and isinstance(default, bool)
+    if isinstance(default, float):
+        return isinstance(value, (int, float))
+    if isinstance(default, list) and isinstance(value, list) and default:
+        return all(_same_kind(v, default[0]) for v in value)
+    return isinstance(value, type(default))
+
+
+_PYTHON_TYPE_NAMES = {"<class 'float'>": "number", "<class 'int'>": "integer", "<class 'str'>": "string",
+                      "<class 'bool'>": "true/false", "<class 'NoneType'>": "null", "<class 'list'>": "list",
+                      "<class 'dict'>": "mapping"}
+
+
 def _load_yaml(schema, *, where: str, **kwargs):
     try:
         return yaml_load_typed(schema=schema, **kwargs)
-    except (RuntimeError, ValueError, TypeError, AssertionError, KeyError, yaml.YAMLError) as e:
-        # Drake's message names the key and the expected type; keep it, say which input it came from.
-        raise ScenarioError(f"scenario {where}: {e}") from None
+    except (RuntimeError, ValueError, TypeError, AssertionError, KeyError, OverflowError, yaml.YAMLError) as e:
+        # Drake's message names the key and the expected type; keep it in plain words, say which input it came from.
+        message = str(e)
+        for python_name, plain in _PYTHON_TYPE_NAMES.items():
+            message = message.replace(python_name, plain)
+        raise ScenarioError(f"scenario {where}: {message}") from None
 
 
 def _require(ok: bool, field: str, expected: str, value) -> None:
@@ -239,46 +367,22 @@ def _require(ok: bool, field: str, expected: str, value) -> None:
         raise ScenarioError(f"scenario field {field} = {value!r}: expected {expected}")
 
 
-def _finite_positive(field: str, value: float) -> None:
-    _require(isinstance(value, (int, float)) and math.isfinite(value) and value > 0, field, "a finite number > 0", value)
-
-
 def validate(s: Scenario) -> None:
-    """Range checks that yaml_load_typed cannot express. Raises ScenarioError naming the field."""
-    _require(1e-4 <= s.time_step <= 0.01, "time_step", "0.0001..0.01 s (the WAM runs at 0.002)", s.time_step)
-    _require(s.discrete_contact_approximation in ("sap", "similar", "lagged"), "discrete_contact_approximation",
-             "one of sap, similar, lagged (tamsi is deprecated)", s.discrete_contact_approximation)
-    _require(s.contact_model in ("hydroelastic_with_fallback", "hydroelastic", "point"), "contact_model",
-             "one of hydroelastic_with_fallback, hydroelastic, point", s.contact_model)
-    _require(isinstance(s.seed, int) and s.seed >= 0, "seed", "an integer >= 0", s.seed)
+    """Every field's kind, finiteness and range (scenario_fields.FIELD_SPECS, one table), then the relations
+    between fields. Raises ScenarioError naming the field."""
+    try:
+        check_fields(s)
+    except FieldError as e:
+        raise ScenarioError(f"scenario field {e}") from None
     c = s.card
-    for name in ("length", "height", "thickness", "density", "youngs_modulus", "grip_band", "relaxation_time"):
-        _finite_positive(f"card.{name}", getattr(c, name))
-    _require(math.isfinite(c.hydroelastic_modulus) and c.hydroelastic_modulus >= 0, "card.hydroelastic_modulus",
-             ">= 0 Pa (0: rigid)", c.hydroelastic_modulus)
-    _require(math.isfinite(s.reader.hydroelastic_modulus) and s.reader.hydroelastic_modulus >= 0,
-             "reader.hydroelastic_modulus", ">= 0 Pa (0: rigid)", s.reader.hydroelastic_modulus)
     _require(c.hydroelastic_modulus > 0 or s.reader.hydroelastic_modulus > 0, "card.hydroelastic_modulus",
              "> 0 unless reader.hydroelastic_modulus > 0 (two rigid bodies make no hydroelastic contact)",
              c.hydroelastic_modulus)
-    _require(c.hinge_rotor_inertia >= 0, "card.hinge_rotor_inertia", ">= 0", c.hinge_rotor_inertia)
-    _require(c.hinge_damping_time >= 0, "card.hinge_damping_time", ">= 0", c.hinge_damping_time)
-    _require(c.hunt_crossley_dissipation >= 0, "card.hunt_crossley_dissipation", ">= 0", c.hunt_crossley_dissipation)
-    _require(0 <= c.friction <= 2, "card.friction", "0..2", c.friction)
-    _require(len(c.height_element_lengths) >= 1 and all(v > 0 for v in c.height_element_lengths),
-             "card.height_element_lengths", "a non-empty list of positive lengths", c.height_element_lengths)
     free = c.height - c.grip_band
+    _require(free > 0, "card.grip_band", f"< card.height = {c.height} m", c.grip_band)
     _require(abs(sum(c.height_element_lengths) - free) < 1e-6, "card.height_element_lengths",
              f"lengths summing to card.height - card.grip_band = {free:.5f} m", c.height_element_lengths)
-    _require(c.length_elements_per_side in (0, 1, 2, 3), "card.length_elements_per_side", "0, 1, 2 or 3",
-             c.length_elements_per_side)
-    _require(len(c.track_data) > 0, "card.track_data", "a non-empty string", c.track_data)
     r = s.reader
-    for name in ("body_length", "body_width", "body_height", "gap", "depth", "head_height", "head_window",
-                 "max_stripe_gap", "speed_min", "speed_max", "stop_time"):
-        _finite_positive(f"reader.{name}", getattr(r, name))
-    _require(len(r.slot_floor_position) == 3 and all(math.isfinite(v) for v in r.slot_floor_position),
-             "reader.slot_floor_position", "3 finite numbers (m, world frame)", r.slot_floor_position)
     _require(r.gap > c.thickness, "reader.gap", f"wider than the card (card.thickness = {c.thickness} m)", r.gap)
     _require(r.gap < r.body_width - 2e-3, "reader.gap", f"narrower than the body ({r.body_width} m) minus 2 mm walls",
              r.gap)
@@ -286,31 +390,9 @@ def validate(s: Scenario) -> None:
              r.depth)
     _require(r.head_height < r.depth, "reader.head_height", f"below the top face (reader.depth = {r.depth} m)",
              r.head_height)
-    _require(r.head_wall in (-1, 1), "reader.head_wall", "-1 or +1", r.head_wall)
     _require(r.speed_min < r.speed_max, "reader.speed_min", f"< reader.speed_max = {r.speed_max}", r.speed_min)
-    _require(0 <= r.friction <= 2, "reader.friction", "0..2", r.friction)
-    k = s.controller
-    for name in ("kp", "kd", "ki"):
-        gains = getattr(k, name)
-        _require(len(gains) == 7 and all(math.isfinite(g) and g >= 0 for g in gains), f"controller.{name}",
-                 "7 finite gains >= 0", gains)
-    _require(math.isfinite(s.sensing.torque_noise_std) and s.sensing.torque_noise_std >= 0,
-             "sensing.torque_noise_std", "a finite number >= 0 (N m)", s.sensing.torque_noise_std)
-    _require(math.isfinite(s.detector.delta) and s.detector.delta > 0, "detector.delta", "a number > 0 (1/N m)",
-             s.detector.delta)
-    _require(1 <= s.detector.components <= 7, "detector.components", "1..7", s.detector.components)
-    _require(s.detector.signal in ("measured", "residual"), "detector.signal", "measured or residual",
-             s.detector.signal)
-    q = s.sequencer
-    for name in ("start", "insert", "slide", "back"):
-        _finite_positive(f"sequencer.move_duration.{name}", getattr(q.move_duration, name))
-    _require(q.candidates >= 1, "sequencer.candidates", ">= 1", q.candidates)
-    _require(q.max_moves >= 1, "sequencer.max_moves", ">= 1", q.max_moves)
-    _require(q.consecutive_next_failures >= 1, "sequencer.consecutive_next_failures", ">= 1",
-             q.consecutive_next_failures)
     from .anchors import AnchorError, check_geometry
     try:
         check_geometry(s.anchors)
     except AnchorError as e:
         raise ScenarioError(f"scenario field {e}") from None
-    _require(0 < s.damage.max_bend_deg < 180, "damage.max_bend_deg", "0..180 degrees", s.damage.max_bend_deg)

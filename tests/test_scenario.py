@@ -29,7 +29,7 @@ def test_round_trip_through_yaml(tmp_path):
 
 @pytest.mark.parametrize("override, words", [
     ("reader.gapp=1", ["reader.gapp", "gap"]),
-    ("reader.gap=abc", ["reader.gap", "float"]),
+    ("reader.gap=abc", ["reader.gap", "number"]),
     ("reader.gap=-0.001", ["reader.gap", "> 0"]),
     ("reader.gap=0.0005", ["reader.gap", "wider than the card"]),
     ("seed=1.5", ["seed", "int"]),

@@ -1,0 +1,273 @@
+"""The range, unit and meaning of every scenario field, in one table, and the check that applies it.
+
+`scenario.validate` calls `check_fields` first, so every leaf of the Scenario tree is checked here for its
+kind (number, integer, choice, list of a fixed length), finiteness and range before any relation between
+fields is checked, and long before a value reaches Drake (a NaN yaw or an infinite rotor inertia used to abort
+inside Drake's C++ or give SAP a NaN Hessian). `cardswipe scenario keys` prints the same table, with each
+field's default and the comment from scenario.py.
+
+The ranges are what the model can be built from, not what is sensible for the paper's setup: a finite, physical
+value outside the paper's setup passes and is simulated. Values are SI units (m, s, kg, Pa, N m, rad) except
+where the unit says degrees.
+
+This module knows nothing of scenario.py's classes (scenario.py imports it): it walks any dataclass tree by
+field name, and reads comments from the source of the classes it is given.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import inspect
+import math
+import re
+import typing
+from typing import Iterator, List, Optional, Sequence, Tuple
+
+
+@dc.dataclass(frozen=True)
+class FieldSpec:
+    """What one leaf of the scenario accepts.
+
+    unit: SI unit of the value (or of each list entry), "" for a pure number.
+    low, high: the closed range [low, high] (None: unbounded on that side; still finite).
+    low_open: low itself is excluded (> low rather than >= low).
+    integer: the value must be an integer.
+    choices: the value must be one of these (strings or integers).
+    length: a list of exactly this many entries; (min, max) for a list of variable length.
+    expected: the message's description, when the range alone would not say it well.
+    """
+
+    unit: str = ""
+    low: Optional[float] = None
+    high: Optional[float] = None
+    low_open: bool = False
+    integer: bool = False
+    choices: Optional[Tuple] = None
+    length: Optional[Tuple[int, int]] = None
+    expected: Optional[str] = None
+
+    def describe(self) -> str:
+        """What a valid value looks like, in words (for error messages and `scenario keys`)."""
+        if self.expected:
+            return self.expected
+        if self.choices is not None:
+            return "one of " + ", ".join(str(c) for c in self.choices)
+        kind = "an integer" if self.integer else "a finite number"
+        bounds = []
+        if self.low is not None:
+            bounds.append(f"{'>' if self.low_open else '>='} {_number(self.low)}")
+        if self.high is not None:
+            bounds.append(f"<= {_number(self.high)}")
+        text = kind + (" " + " and ".join(bounds) if bounds else "")
+        if self.unit:
+            text += f" ({self.unit})"
+        if self.length is not None:
+            low, high = self.length
+            count = str(low) if low == high else f"{low} to {high}"
+            text = f"a list of {count} entries, each {text}"
+        return text
+
+
+def _number(value) -> str:
+    return str(value) if isinstance(value, int) else f"{value:g}"
+
+
+def _m(low=0.0, high=1.0, low_open=True) -> FieldSpec:
+    return FieldSpec("m", low, high, low_open)
+
+
+_STRICTLY_POSITIVE = dict(low=0.0, low_open=True)
+_MODULUS = FieldSpec("Pa", 0.0, 1e12)
+_FRICTION = FieldSpec("", 0.0, 2.0)
+
+
+def _gains(unit: str) -> FieldSpec:
+    return FieldSpec(unit, 0.0, 1e8, length=(7, 7), expected=f"7 finite gains >= 0 and <= 1e8 ({unit})")
+
+
+# Every leaf of the Scenario tree, by dotted key. test_scenario checks that the two stay in step.
+FIELD_SPECS = {
+    "time_step": FieldSpec("s", 1e-4, 0.01, expected="0.0001..0.01 s (the WAM runs at 0.002)"),
+    "discrete_contact_approximation": FieldSpec(choices=("sap", "similar", "lagged"),
+                                                expected="one of sap, similar, lagged (tamsi is deprecated)"),
+    "contact_model": FieldSpec(choices=("hydroelastic_with_fallback", "hydroelastic", "point")),
+    "sap_near_rigid_threshold": FieldSpec("", 0.0, 100.0),
+    # Drake's RandomGenerator takes a 32-bit seed.
+    "seed": FieldSpec("", 0, 2 ** 32 - 1, integer=True),
+    "card.length": _m(),
+    "card.height": _m(),
+    "card.thickness": _m(high=0.01),
+    "card.density": FieldSpec("kg/m^3", high=1e5, **_STRICTLY_POSITIVE),
+    "card.youngs_modulus": FieldSpec("Pa", high=1e12, **_STRICTLY_POSITIVE),
+    "card.grip_band": _m(),
+    "card.height_element_lengths": FieldSpec("m", 0.0, 1.0, low_open=True, length=(1, 10)),
+    "card.length_elements_per_side": FieldSpec(integer=True, choices=(0, 1, 2, 3)),
+    "card.hinge_rotor_inertia": FieldSpec("kg m^2", 0.0, 1.0),
+    "card.hinge_damping_time": FieldSpec("s", 0.0, 1.0),
+    "card.hydroelastic_modulus": FieldSpec("Pa", 0.0, 1e12, expected=">= 0 Pa (0: rigid) and <= 1e12 Pa"),
+    "card.hunt_crossley_dissipation": FieldSpec("s/m", 0.0, 1e3),
+    "card.relaxation_time": FieldSpec("s", high=10.0, **_STRICTLY_POSITIVE),
+    "card.friction": _FRICTION,
+    "card.held_flipped": FieldSpec(choices=(False, True), expected="true or false"),
+    "card.track_data": FieldSpec(expected="a non-empty string (the track's characters)"),
+    "reader.present": FieldSpec(choices=(False, True), expected="true or false"),
+    "reader.slot_floor_position": FieldSpec("m, world frame", -10.0, 10.0, length=(3, 3)),
+    "reader.yaw_deg": FieldSpec("degrees", -360.0, 360.0),
+    "reader.body_length": _m(),
+    "reader.body_width": _m(),
+    "reader.body_height": _m(),
+    "reader.gap": _m(high=0.1),
+    "reader.depth": _m(),
+    "reader.head_wall": FieldSpec(integer=True, choices=(-1, 1), expected="-1 or +1"),
+    "reader.head_height": _m(),
+    "reader.head_window": _m(high=0.1),
+    "reader.max_stripe_gap": _m(high=0.1),
+    "reader.speed_min": FieldSpec("m/s", high=100.0, **_STRICTLY_POSITIVE),
+    "reader.speed_max": FieldSpec("m/s", high=100.0, **_STRICTLY_POSITIVE),
+    "reader.stop_time": FieldSpec("s", high=10.0, **_STRICTLY_POSITIVE),
+    "reader.friction": _FRICTION,
+    "reader.hydroelastic_modulus": FieldSpec("Pa", 0.0, 1e12, expected=">= 0 Pa (0: rigid) and <= 1e12 Pa"),
+    "controller.kp": _gains("1/s^2"),
+    "controller.kd": _gains("1/s"),
+    "controller.ki": _gains("1/s^3"),
+    "sensing.torque_noise_std": FieldSpec("N m", 0.0, 100.0),
+    "damage.max_bend_deg": FieldSpec("degrees", 0.0, 179.0, low_open=True),
+    "damage.forced_out_bend_deg": FieldSpec("degrees", 0.0, 179.0),
+    "detector.delta": FieldSpec("1/(N m)", high=1e6, **_STRICTLY_POSITIVE),
+    "detector.components": FieldSpec("", 1, 7, integer=True),
+    "detector.signal": FieldSpec(choices=("measured", "residual")),
+    "sequencer.move_duration.start": FieldSpec("s", high=60.0, **_STRICTLY_POSITIVE),
+    "sequencer.move_duration.insert": FieldSpec("s", high=60.0, **_STRICTLY_POSITIVE),
+    "sequencer.move_duration.slide": FieldSpec("s", high=60.0, **_STRICTLY_POSITIVE),
+    "sequencer.move_duration.back": FieldSpec("s", high=60.0, **_STRICTLY_POSITIVE),
+    "sequencer.candidates": FieldSpec("", 1, 10 ** 6, integer=True),
+    "sequencer.max_moves": FieldSpec("", 1, 1000, integer=True),
+    "sequencer.consecutive_next_failures": FieldSpec("", 1, 1000, integer=True),
+    "anchors.start_distance": _m(),
+    "anchors.start_length": _m(),
+    "anchors.start_width": _m(),
+    "anchors.end_offset": _m(low_open=False),
+    "anchors.insert_half_width": _m(high=0.1),
+    "anchors.insert_z_low": FieldSpec("m above the slot floor", -0.1, 0.1),
+    "anchors.insert_z_high": FieldSpec("m above the slot floor", -0.1, 0.1),
+    "anchors.slide_half_width": _m(high=0.1),
+    "anchors.slide_z_low": FieldSpec("m above the slot floor", -0.1, 0.1),
+    "anchors.slide_z_high": FieldSpec("m above the slot floor", -0.1, 0.1),
+}
+
+
+class FieldError(ValueError):
+    """A scenario field is out of its range; `key` is its dotted name."""
+
+    def __init__(self, key: str, value, expected: str):
+        super().__init__(f"{key} = {value!r}: expected {expected}")
+        self.key = key
+
+
+def leaf_fields(node, prefix: str = "") -> Iterator[Tuple[str, dc.Field, object]]:
+    """(dotted key, dataclass field, value) of every leaf of a dataclass tree, in declaration order."""
+    for field in dc.fields(node):
+        value = getattr(node, field.name)
+        key = prefix + field.name
+        if dc.is_dataclass(value):
+            yield from leaf_fields(value, key + ".")
+        else:
+            yield key, field, value
+
+
+def _is_number(value, integer: bool) -> bool:
+    if isinstance(value, bool):
+        return False
+    if integer:
+        return isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+    return isinstance(value, (int, float))
+
+
+def _check_number(key: str, value, spec: FieldSpec, shown) -> None:
+    if not _is_number(value, spec.integer) or not math.isfinite(value):
+        raise FieldError(key, shown, spec.describe())
+    if spec.low is not None and (value < spec.low or (spec.low_open and value == spec.low)):
+        raise FieldError(key, shown, spec.describe())
+    if spec.high is not None and value > spec.high:
+        raise FieldError(key, shown, spec.describe())
+
+
+def check_value(key: str, value, spec: FieldSpec) -> None:
+    """Raises FieldError unless `value` is what `spec` accepts."""
+    if spec.length is not None:
+        low, high = spec.length
+        if not isinstance(value, (list, tuple)) or not low <= len(value) <= high:
+            raise FieldError(key, value, spec.describe())
+        for entry in value:
+            _check_number(key, entry, spec, value)
+        return
+    if spec.choices is not None:
+        if isinstance(value, bool) != any(isinstance(c, bool) for c in spec.choices) or value not in spec.choices:
+            raise FieldError(key, value, spec.describe())
+        return
+    if spec.unit or spec.low is not None or spec.high is not None or spec.integer:
+        _check_number(key, value, spec, value)
+        return
+    if not isinstance(value, str) or not value:
+        raise FieldError(key, value, spec.describe())
+
+
+def check_fields(scenario) -> None:
+    """Checks every leaf of `scenario` against FIELD_SPECS; raises FieldError naming the first bad one."""
+    for key, _, value in leaf_fields(scenario):
+        check_value(key, value, FIELD_SPECS[key])
+
+
+# --- the listing of `cardswipe scenario keys` -----------------------------------------------------------------
+_FIELD_LINE = re.compile(r"^\s+(\w+)\s*:\s*[^=]+?=.*?(?:#\s*(.*))?$")
+_COMMENT_LINE = re.compile(r"^\s+#\s?(.*)$")
+
+
+def source_comments(cls) -> dict:
+    """field name -> its comment in the class's source (the lines above it and the one at its end)."""
+    comments, above = {}, []
+    for line in inspect.getsource(cls).splitlines():
+        comment = _COMMENT_LINE.match(line)
+        if comment:
+            above.append(comment.group(1).strip())
+            continue
+        field = _FIELD_LINE.match(line)
+        if field:
+            parts = above + ([field.group(2).strip()] if field.group(2) else [])
+            comments[field.group(1)] = " ".join(parts)
+        above = []
+    return comments
+
+
+def _type_name(annotation) -> str:
+    if isinstance(annotation, str):
+        return annotation
+    origin = typing.get_origin(annotation)
+    if origin in (list, List):
+        return f"list[{_type_name(typing.get_args(annotation)[0])}]"
+    return getattr(annotation, "__name__", str(annotation))
+
+
+def describe_keys(scenario, owner_classes: Sequence[type]) -> List[dict]:
+    """One row per leaf: key, type, default (the value in `scenario`), unit, accepted values and comment.
+    `owner_classes` are the dataclasses whose source holds the comments."""
+    comments = {}
+    for cls in owner_classes:
+        comments[cls] = source_comments(cls)
+    rows = []
+
+    def walk(node, prefix):
+        hints = typing.get_type_hints(type(node))
+        for field in dc.fields(node):
+            value = getattr(node, field.name)
+            key = prefix + field.name
+            if dc.is_dataclass(value):
+                walk(value, key + ".")
+                continue
+            spec = FIELD_SPECS[key]
+            rows.append(dict(key=key, type=_type_name(hints.get(field.name, field.type)), default=value,
+                             unit=spec.unit, accepts=spec.describe(),
+                             comment=comments.get(type(node), {}).get(field.name, "")))
+
+    walk(scenario, "")
+    return rows
