@@ -1,22 +1,28 @@
 """`cardswipe`: a thin command line over the library. Every verb is one or two library calls."""
 
 import argparse
+import importlib.metadata
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from .cli_args import OFFSET_LIMIT_MM, HelpFormatter, float_in, int_in, offset_mm
+from .outputs import OutputPathError, check_output_file, check_output_folder
+
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", metavar="F.yaml", help="scenario file layered over the packaged default")
+    p.add_argument("--scenario", metavar="F.yaml",
+                   help="scenario file layered over the packaged default (default: the packaged default alone)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one scenario value, e.g. --set reader.gap=0.0015 (repeatable)")
 
 
 def _visual_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat (localhost)")
-    p.add_argument("--record", metavar="F.html", help="write a self-contained Meshcat HTML replay")
+    p.add_argument("--record", metavar="F.html",
+                   help="write a self-contained Meshcat HTML replay (its folder must exist; replaced if it exists)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
@@ -52,6 +58,7 @@ def cmd_simulate(args) -> int:
     from .simulation import plan_motion, run_plan, scenario_for_motion
     from .station import build_station
     scenario = scenario_for_motion(_load(args), args.motion)
+    _check_record(args)
     station = build_station(scenario, meshcat=_meshcat(args), detector=_load_detector(args.detector))
     plan = plan_motion(station, args.motion, duration=args.duration)
     summary = run_plan(station, plan, progress=not args.json, record_html=args.record)
@@ -67,32 +74,32 @@ def cmd_swipe(args) -> int:
     from .station import build_station
     from .swipe import swipe
     detector = _load_detector(args.detector)
-    try:
-        offset = tuple(float(v) for v in args.offset_mm.split(","))
-        request = SwipeRequest(direction=args.direction, speed=args.speed, offset_mm=offset, tilt_deg=args.tilt_deg,
-                               start=args.start)
-    except ValueError as e:
-        print(f"cardswipe swipe: {e}", file=sys.stderr)
-        return 2
-    station = build_station(_load(args), meshcat=_meshcat(args), detector=detector)
+    request = SwipeRequest(direction=args.direction, speed=args.speed, offset_mm=args.offset_mm,
+                           tilt_deg=args.tilt_deg, start=args.start)
+    scenario = _load(args)
+    _check_record(args)
+    station = build_station(scenario, meshcat=_meshcat(args), detector=detector)
     summary = swipe(station, request, progress=not args.json, record_html=args.record)
     if args.record:
         summary["record"] = str(Path(args.record).resolve())
     if args.json:
         _print(summary, True)
     else:
-        _print({k: summary[k] for k in ("read", "message", "reason", "pass_speed_m_s", "constrained", "damaged",
-                                        "max_bend_deg", "peak_contact_force_n", "sim_time_s", "realtime_factor")},
-               False)
+        table = {k: summary[k] for k in ("read", "message", "reason", "pass_speed_m_s", "constrained", "damaged",
+                                         "max_bend_deg", "peak_contact_force_n", "sim_time_s", "realtime_factor")}
+        if detector is None:
+            table["constrained"] = "no detector ran (--detector model.npz)"
+        _print(table, False)
     return 0
 
 
 def cmd_calibrate(args) -> int:
     from .calibration import calibrate, summary
     scenario = _load(args)
+    check_output_file(args.out, "--out")
+    check_output_file(_torques_path(args.out), "--out (its torques file)")
     model, run = calibrate(scenario, samples=args.samples, signal=args.signal, delta=args.delta,
                            components=args.components, progress=not args.json)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     out = str(model.save(args.out))
     np.savez_compressed(_torques_path(args.out), torques=run.torques, times=run.times)
     result = summary(model, run, out)
@@ -106,6 +113,11 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def _check_record(args) -> None:
+    if getattr(args, "record", None):
+        check_output_file(args.record, "--record")
+
+
 def _torques_path(model_path: str) -> Path:
     """The calibration torques are kept beside the model (for Fig. 3b/c), in a plain-array npz."""
     path = Path(model_path)
@@ -113,15 +125,11 @@ def _torques_path(model_path: str) -> Path:
 
 
 def cmd_plot(args) -> int:
-    from .detector import BackgroundModel
+    from .detector import BackgroundModel, load_torques
     from .plots import plot_calibration, plot_detection
     model = BackgroundModel.load(args.model)
-    torques_file = _torques_path(args.model)
-    if not torques_file.exists():
-        print(f"cardswipe plot: {torques_file} not found (written by `cardswipe calibrate`)", file=sys.stderr)
-        return 2
-    with np.load(torques_file, allow_pickle=False) as data:
-        T, times = data["torques"], data["times"]
+    check_output_folder(args.out, "--out")
+    T, times = load_torques(_torques_path(args.model))
     Path(args.out).mkdir(parents=True, exist_ok=True)
     # Fig. 4(b): the first torque of a press-wall run that the model finds constrained, if any.
     event = _detection_event(model, args) if args.detection else None
@@ -154,8 +162,10 @@ def _detection_event(model, args):
 def cmd_anchors(args) -> int:
     from .anchors import show_anchors
     from .visualization import start_meshcat
+    scenario = _load(args)
+    _check_record(args)
     meshcat = _meshcat(args) or start_meshcat()
-    anchors = show_anchors(_load(args), args.direction, meshcat, record_html=args.record)
+    anchors = show_anchors(scenario, args.direction, meshcat, record_html=args.record)
     points = anchors.to_dict()["points_R_mm"]
     _print({"direction": anchors.direction, **{f"{phase}_mm": points[phase] for phase in anchors.phases},
             **({"record": str(Path(args.record).resolve())} if args.record else {})}, args.json)
@@ -182,28 +192,40 @@ def _experiment_detector(args, scenario, out_dir: Path) -> str:
 
 def _run_experiments(args, conditions) -> int:
     from . import experiments
+    from .preflight import check_experiment_inputs, relative_to_folder
     from .scenario import scenario_to_yaml
     scenario = _load(args)
     out_dir = Path(args.out)
+    needs_detector = any(c.detector for c in conditions)
+    calibrated = out_dir / "background_model.npz"
+    model_file = args.detector or (str(calibrated) if calibrated.exists() else None)
+    # Before the first trial (and before a calibration): the folder, the store, the model file, the anchors' IK.
+    check_experiment_inputs(scenario, conditions, out_dir, detector_model=model_file if needs_detector else None)
     options = {}
-    if any(c.detector for c in conditions):
-        options["detector_model"] = _experiment_detector(args, scenario, out_dir)
+    if needs_detector:
+        # Relative to the run folder when inside it, so the folder can be moved or copied and resumed.
+        options["detector_model"] = relative_to_folder(_experiment_detector(args, scenario, out_dir), out_dir)
     summary = experiments.run_conditions(
         conditions, trials=args.trials, seed=scenario.seed if args.seed is None else args.seed,
-        workers=args.workers, out_dir=out_dir, resume=args.resume, runner_factory="cardswipe_drake.trials:make_runner",
+        workers=args.workers, out_dir=out_dir, resume=args.resume, runner_factory=TRIAL_RUNNER_FACTORY,
         record_every=args.record_every, progress=not args.json, scenario_yaml=scenario_to_yaml(scenario),
         runner_options=options)
+    errors = sum(row["errors"] for row in summary.values())
     if args.json:
         _print(summary, True)
     else:
-        print("| condition | success | rate | 95% CI | paper | damaged | bound | wall s |")
-        print("|---|---|---|---|---|---|---|---|")
+        print("| condition | success | rate | 95% CI | paper | damaged | bound | errors | wall s |")
+        print("|---|---|---|---|---|---|---|---|---|")
         for key, row in summary.items():
             low, high = row["ci95"]
             print(f"| {key} | {row['successes']}/{row['trials']} | {row['success_rate']:.2f} | "
                   f"[{low:.2f}, {high:.2f}] | {row['paper_success_rate']:.2f} | {row['damaged']} | "
-                  f"{row['bound_hits']} | {row['wall_time_s']:.0f} |")
+                  f"{row['bound_hits']} | {row['errors']} | {row['wall_time_s']:.0f} |")
         print(f"report: {out_dir / 'report.md'}")
+    if errors:
+        print(f"cardswipe: {errors} trial(s) raised an error (stored as failed; their reason in "
+              f"{out_dir / 'trials.csv'} starts with 'error: '): exit status {EXIT_TRIAL_ERRORS}", file=sys.stderr)
+        return EXIT_TRIAL_ERRORS
     return 0
 
 
@@ -220,15 +242,18 @@ def cmd_reproduce(args) -> int:
 
 def _experiment_args(p):
     _scenario_args(p)
-    p.add_argument("--trials", type=int, default=100, help="trials per condition (the paper: 100)")
-    p.add_argument("--seed", type=int, help="base seed (default: the scenario's)")
-    p.add_argument("--workers", type=int, help="processes, one condition each (default: the cores)")
-    p.add_argument("--out", default="runs/cardswipe", metavar="DIR", help="output folder (SQLite, CSV, report)")
+    p.add_argument("--trials", type=int_in(1, 10 ** 6), default=100, help="trials per condition (the paper: 100)")
+    p.add_argument("--seed", type=int_in(0, 2 ** 32 - 1), help="base seed (default: the scenario's)")
+    p.add_argument("--workers", type=int_in(1, 1024), help="processes, one condition each (default: the cores)")
+    p.add_argument("--out", default="runs/cardswipe", metavar="DIR",
+                   help="output folder (SQLite, CSV, report; created if missing)")
     p.add_argument("--resume", action="store_true", help="continue the conditions the folder already holds")
     p.add_argument("--detector", metavar="model.npz", help="background model (default: calibrate into --out)")
-    p.add_argument("--calibration-samples", type=int, default=37790)
-    p.add_argument("--record-every", type=int, metavar="N", help="save a Meshcat replay of every N-th trial")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--calibration-samples", type=int_in(10, 10 ** 7), default=37790,
+                   help="torque vectors of the calibration when there is no --detector (the paper: 37790)")
+    p.add_argument("--record-every", type=int_in(1, 10 ** 6), metavar="N",
+                   help="save a Meshcat replay of every N-th trial (default: none)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
 def _load_detector(path):
@@ -241,8 +266,11 @@ def _load_detector(path):
 def cmd_diagram(args) -> int:
     from .scenario import load_scenario
     from .station import build_station
-    from .visualization import write_diagram
-    station = build_station(load_scenario(args.scenario, args.overrides))
+    from .visualization import check_diagram_output, write_diagram
+    scenario = load_scenario(args.scenario, args.overrides)
+    check_diagram_output(args.out)
+    check_output_file(args.out, "--out")
+    station = build_station(scenario)
     print(write_diagram(station.diagram, args.out))
     return 0
 
@@ -253,76 +281,167 @@ def cmd_view(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="cardswipe", description=__doc__)
-    verbs = parser.add_subparsers(dest="verb", required=True)
+DESCRIPTION = """A WAM with a BarrettHand learning to slide a magnetic card through a reader (Drake).
 
-    p = verbs.add_parser("simulate", help="run a scripted motion and print its summary")
+Values are SI units (m, s, kg, N, N m, rad, Pa) unless an option's or a key's name says otherwise
+(_mm, _deg). Every verb takes --scenario F.yaml and --set key=value over the packaged default scenario:
+`cardswipe scenario keys` lists every key. Bad input exits with status 2 and a message naming the option or
+the key."""
+
+MOTION_HELP = """motions (--motion):
+  hold        the card held still 6 cm in front of the slot (2 s)
+  free-swipe  the slot-swipe path in mid-air, the reader's collision geometry removed (calibration's kind)
+  slot-swipe  the card inserted at the top of the slot and slid through it top-down at 0.3 m/s
+  press-wall  the card in the slot, the hand driven 8 mm sideways so the card presses into the head's wall
+"""
+
+EXPERIMENT_EXIT = """exit status: 0 when every trial ran; 2 for bad input (nothing is run, nothing is lost);
+3 when any trial raised an error (it is stored as failed with reason "error: ...", the batch goes on, the
+table, report.md and trials.csv count it)."""
+
+EXIT_TRIAL_ERRORS = 3
+TRIAL_RUNNER_FACTORY = "cardswipe_drake.trials:make_runner"  # experiments.RunnerFactory, found by name
+
+
+def _example(*lines: str) -> str:
+    return "example:\n" + "\n".join(f"  {line}" for line in lines)
+
+
+def _verb(verbs, name: str, help_text: str, example: str, extra: str = ""):
+    return verbs.add_parser(name, help=help_text, description=help_text[0].upper() + help_text[1:] + ".",
+                            epilog=(extra + "\n" if extra else "") + example, formatter_class=HelpFormatter)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="cardswipe", description=DESCRIPTION, formatter_class=HelpFormatter,
+                                     epilog=_example("cardswipe swipe --direction up --speed 0.5"))
+    parser.add_argument("--version", action="version", version=_version_text())
+    verbs = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
+
+    p = _verb(verbs, "simulate", "run a scripted motion and print its summary",
+              _example("cardswipe simulate --motion press-wall --json"), MOTION_HELP)
     _scenario_args(p)
-    p.add_argument("--motion", default="slot-swipe", choices=["hold", "free-swipe", "slot-swipe", "press-wall"])
-    p.add_argument("--duration", type=float, help="simulated seconds (default: the motion's own)")
-    p.add_argument("--detector", metavar="model.npz", help="stop moves that a background model finds constrained")
+    p.add_argument("--motion", default="slot-swipe", choices=["hold", "free-swipe", "slot-swipe", "press-wall"],
+                   help="the scripted motion (see below)")
+    p.add_argument("--duration", type=float_in(0.0, 3600.0, "s", low_open=True), metavar="S",
+                   help="simulated seconds (default: the motion's own)")
+    p.add_argument("--detector", metavar="model.npz", help="stop moves that a background model finds constrained "
+                                                            "(default: no detector)")
     _visual_args(p)
     p.set_defaults(run=cmd_simulate)
 
-    p = verbs.add_parser("swipe", help="one scripted slide through the reader: read or not, and why")
+    p = _verb(verbs, "swipe", "one scripted slide through the reader: read or not, and why",
+              _example("cardswipe swipe --direction up --speed 0.5 --offset-mm 0.2,0 --tilt-deg 2 --start outside"))
     _scenario_args(p)
     p.add_argument("--direction", default="down", choices=["down", "up"], help="top-down or bottom-up")
-    p.add_argument("--speed", type=float, default=0.3, metavar="M_PER_S", help="mean slide speed (default 0.3)")
-    p.add_argument("--offset-mm", default="0,0", metavar="DX,DY",
-                   help="aim error in mm: across the gap (toward the head +), above the floor (default 0,0)")
-    p.add_argument("--tilt-deg", type=float, default=0.0, help="card leaning toward a wall (degrees)")
+    p.add_argument("--speed", type=float_in(0.005, 5.0, "m/s"), default=0.3, metavar="M_PER_S",
+                   help="mean slide speed, m/s")
+    p.add_argument("--offset-mm", type=offset_mm, default=(0.0, 0.0), metavar="DX,DY",
+                   help=f"aim error in mm, each within +-{OFFSET_LIMIT_MM:g}: across the gap (toward the head +), "
+                        "above the floor (default: 0,0)")
+    p.add_argument("--tilt-deg", type=float_in(-45.0, 45.0, "degrees"), default=0.0, metavar="DEG",
+                   help="card leaning toward a wall, degrees")
     p.add_argument("--start", default="in-gap", choices=["in-gap", "outside"],
                    help="in the top of the gap (Exp. 1) or beyond the entry end (enter end-on)")
-    p.add_argument("--detector", metavar="model.npz", help="stop the slide when this background model fires")
+    p.add_argument("--detector", metavar="model.npz",
+                   help="stop the slide when this background model fires (default: no detector)")
     _visual_args(p)
     p.set_defaults(run=cmd_swipe)
 
-    p = verbs.add_parser("calibrate", help="the background model: swipe in mid-air, fit the PCA grid (§IV-A)")
+    p = _verb(verbs, "calibrate", "the background model: swipe in mid-air, fit the PCA grid (paper §IV-A)",
+              _example("cardswipe calibrate --samples 37790 --signal measured --out model.npz"))
     _scenario_args(p)
-    p.add_argument("--samples", type=int, default=37790, help="torque vectors at 500 Hz (the paper: 37790)")
+    p.add_argument("--samples", type=int_in(10, 10 ** 7), default=37790,
+                   help="torque vectors at 500 Hz (the paper: 37790)")
     p.add_argument("--signal", choices=["measured", "residual"],
-                   help="raw measured torque (the paper) or measured - expected (default: the scenario's)")
-    p.add_argument("--components", type=int, help="principal components kept (default: the scenario's)")
-    p.add_argument("--delta", type=float, help="discretisation sensitivity (default: the scenario's)")
-    p.add_argument("--out", default="background_model.npz", metavar="model.npz")
-    p.add_argument("--json", action="store_true")
+                   help="raw measured torque (the paper) or measured - expected (default: the scenario's "
+                        "detector.signal)")
+    p.add_argument("--components", type=int_in(1, 7),
+                   help="principal components kept, 1..7 (default: the scenario's detector.components)")
+    p.add_argument("--delta", type=float_in(0.0, 1e6, "1/(N m)", low_open=True),
+                   help="discretisation sensitivity, 1/(N m) (default: the scenario's detector.delta)")
+    p.add_argument("--out", default="background_model.npz", metavar="model.npz",
+                   help="the model file (replaced if it exists; its torques go beside it as *.torques.npz)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.set_defaults(run=cmd_calibrate)
 
-    p = verbs.add_parser("plot", help="figures: `plot calibration` reproduces the paper's Fig. 3 (and 4b)")
-    p.add_argument("what", choices=["calibration"])
+    p = _verb(verbs, "plot", "figures: `plot calibration` reproduces the paper's Fig. 3 (and 4b)",
+              _example("cardswipe plot calibration --model model.npz --out figures"))
+    p.add_argument("what", choices=["calibration"], help="which figures")
     _scenario_args(p)
-    p.add_argument("--model", required=True, metavar="model.npz")
-    p.add_argument("--out", default="figures", metavar="DIR")
+    p.add_argument("--model", required=True, metavar="model.npz", help="a model written by `cardswipe calibrate`")
+    p.add_argument("--out", default="figures", metavar="DIR", help="output folder (created if missing)")
     p.add_argument("--detection", action="store_true", help="also run a press-wall and draw Fig. 4(b)")
     p.set_defaults(run=cmd_plot)
 
-    p = verbs.add_parser("anchors", help="the twelve anchor points of Fig. 5 (IK from the reader's pose)")
+    p = _verb(verbs, "anchors", "the twelve anchor points of Fig. 5 (IK from the reader's pose)",
+              _example("cardswipe anchors --direction down --record anchors.html"))
     _scenario_args(p)
-    p.add_argument("--direction", default="down", choices=["down", "up"])
+    p.add_argument("--direction", default="down", choices=["down", "up"], help="top-down or bottom-up slides")
     _visual_args(p)
     p.set_defaults(run=cmd_anchors)
 
-    p = verbs.add_parser("experiment", help="one of the paper's experiments (§VI): all or one condition")
-    p.add_argument("--exp", type=int, required=True, choices=[1, 2])
+    p = _verb(verbs, "experiment", "one of the paper's experiments (§VI): all or one condition",
+              _example("cardswipe experiment --exp 1 --condition both --trials 100 --out runs/exp1"),
+              EXPERIMENT_EXIT)
+    p.add_argument("--exp", type=int, required=True, choices=[1, 2], help="the experiment: 1 (Fig. 8) or 2 (Fig. 9)")
     p.add_argument("--condition", help="Exp 1: neither, learning, detector, both; Exp 2: top-down, bottom-up, "
                                        "top-down-no-learning, bottom-up-no-learning (default: all)")
     _experiment_args(p)
     p.set_defaults(run=cmd_experiment)
 
-    p = verbs.add_parser("reproduce", help="both experiments, every condition, figures and report.md")
+    p = _verb(verbs, "reproduce", "both experiments, every condition, figures and report.md",
+              _example("cardswipe reproduce --trials 100 --out runs/paper"), EXPERIMENT_EXIT)
     _experiment_args(p)
     p.set_defaults(run=cmd_reproduce)
 
-    p = verbs.add_parser("diagram", help="draw the wired Diagram (GetGraphvizString)")
+    p = _verb(verbs, "diagram", "draw the wired Diagram (GetGraphvizString; .svg/.png/.pdf need Graphviz)",
+              _example("cardswipe diagram --out diagram.svg"))
     _scenario_args(p)
-    p.add_argument("--out", default="diagram.svg", metavar="F.svg|F.png")
+    p.add_argument("--out", default="diagram.svg", metavar="F.svg|F.png|F.pdf|F.dot",
+                   help="the picture (replaced if it exists)")
     p.set_defaults(run=cmd_diagram)
 
-    p = verbs.add_parser("view", help="pose the arm by hand with JointSliders in Meshcat (Ctrl-C ends)")
+    p = _verb(verbs, "view", "pose the arm by hand with JointSliders in Meshcat (Ctrl-C ends)",
+              _example("cardswipe view --set reader.yaw_deg=10"))
     _scenario_args(p)
     p.set_defaults(run=cmd_view)
+
+    p = _verb(verbs, "scenario", "the effective scenario (`show`, as YAML) or every key (`keys`)",
+              _example("cardswipe scenario show --set reader.gap=0.0015", "cardswipe scenario keys"))
+    p.add_argument("what", choices=["show", "keys"],
+                   help="show: the scenario after --scenario and --set, as YAML; keys: every key with its type, "
+                        "default, unit, accepted values and comment")
+    _scenario_args(p)
+    p.add_argument("--json", action="store_true", help="keys: print one JSON list instead of a table")
+    p.set_defaults(run=cmd_scenario)
     return parser
+
+
+def _version_text() -> str:
+    def version(name):
+        try:
+            return importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            return "not installed"
+    return f"cardswipe {version('cardswipe-drake')} (drake {version('drake')})"
+
+
+def cmd_scenario(args) -> int:
+    from .scenario import scenario_keys, scenario_to_yaml
+    if args.what == "show":
+        print(scenario_to_yaml(_load(args)), end="")
+        return 0
+    _load(args)  # a bad --scenario or --set is an error here too
+    rows = scenario_keys()
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for row in rows:
+        unit = f" [{row['unit']}]" if row["unit"] else ""
+        print(f"{row['key']} ({row['type']}) = {row['default']!r}{unit}\n    accepts {row['accepts']}"
+              + (f"\n    {row['comment']}" if row["comment"] else ""))
+    return 0
 
 
 def main(argv=None) -> int:
@@ -330,9 +449,10 @@ def main(argv=None) -> int:
     from .detector import BackgroundModelFileError
     from .experiments import ExperimentError
     from .scenario import ScenarioError
+    from .visualization import DiagramOutputError
     try:
         return args.run(args)
-    except (ScenarioError, BackgroundModelFileError, ExperimentError) as e:
+    except (ScenarioError, BackgroundModelFileError, ExperimentError, OutputPathError, DiagramOutputError) as e:
         print(f"cardswipe: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -472,6 +472,35 @@ def _read_npz_fields(path: PathLike) -> dict:
     return fields
 
 
+def load_torques(path: PathLike) -> tuple:
+    """(torques (n, 7), times (n,)) from the plain-array `*.torques.npz` that `cardswipe calibrate` writes beside
+    its model. Raises BackgroundModelFileError naming the file (never suggests allow_pickle: never load a
+    pickle)."""
+    if not os.path.isfile(path):
+        raise BackgroundModelFileError(path, None, "no such file (written by `cardswipe calibrate` beside the model)")
+    if not zipfile.is_zipfile(path):
+        raise BackgroundModelFileError(path, None, "truncated or corrupt: not a readable .npz (zip) archive; "
+                                                   "rerun `cardswipe calibrate` to write it again")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            missing = [name for name in ("torques", "times") if name not in archive.files]
+            if missing:
+                raise BackgroundModelFileError(path, missing[0], "missing")
+            torques, times = archive["torques"], archive["times"]
+    except BackgroundModelFileError:
+        raise
+    except _READ_ERRORS as error:
+        raise BackgroundModelFileError(path, None, f"truncated or corrupt ({type(error).__name__}); rerun "
+                                                   "`cardswipe calibrate` to write it again") from None
+    if torques.dtype.kind != "f" or torques.ndim != 2 or torques.shape[1] != NUM_JOINTS:
+        raise BackgroundModelFileError(path, "torques", f"expected floats of shape (n, {NUM_JOINTS}), got "
+                                                        f"{torques.dtype} {torques.shape}")
+    if times.dtype.kind != "f" or times.shape != (torques.shape[0],):
+        raise BackgroundModelFileError(path, "times", f"expected {torques.shape[0]} floats, got {times.dtype} "
+                                                      f"{times.shape}")
+    return torques, times
+
+
 def _scalar(path: PathLike, fields: dict, name: str, kinds: str):
     value = fields[name]
     if value.shape != () or value.dtype.kind not in kinds:

@@ -12,6 +12,8 @@ This module only orchestrates. The physics of one trial is a *trial runner* plug
     factory "package.module:function", a module-level `make_runner(scenario_yaml, options)`
         returning a runner; called once per process (a worker builds its station once and
         reuses it for every trial and condition it is given).
+        options also hold RUN_FOLDER_OPTION, the output folder's absolute path (not stored in
+        meta): resolve relative paths of the options against it.
     runner(condition, trial_index, seed, models, record_html) -> records.TrialRecord
         runs one sequence of `condition`: a `SequencePlanner(condition.phases, ...,
         learning=condition.learning, rng_seed=seed, models=models)` driven by the physics,
@@ -50,6 +52,7 @@ import json
 import multiprocessing
 import os
 import queue as queue_module
+import sqlite3
 import sys
 import time
 import traceback
@@ -66,7 +69,7 @@ from tqdm import tqdm
 from cardswipe_drake.learner import PhaseModel, make_phase_models
 from cardswipe_drake.planner import PHASE_MOVE
 from cardswipe_drake.records import (
-    DB_FILENAME, META_MACHINE, META_SCENARIO_YAML, META_SEEDS, TrialRecord, TrialStore, to_json,
+    DB_FILENAME, ERROR_REASON_PREFIX, META_MACHINE, META_SCENARIO_YAML, META_SEEDS, TrialRecord, TrialStore, to_json,
     run_metadata)
 from cardswipe_drake.report import (
     PAPER_LABELS, PAPER_RESULTS, PAPER_TRIALS, REPORT_FILENAME, summarize, wilson_interval,
@@ -78,7 +81,6 @@ DIRECTION_UP = "up"
 EXP1_PHASES = ("slide",)
 EXP2_PHASES = ("start", "insert", "slide")
 
-ERROR_REASON_PREFIX = "error: "
 MAX_REASON_CHARS = 300
 REPLAY_FOLDER = "replays"
 LOCK_FILENAME = "trials.sqlite.lock"
@@ -87,6 +89,10 @@ TRIAL_SEED_SCHEME = ("numpy.random.SeedSequence([base_seed, zlib.crc32(condition
 
 META_RUNNER = "runner"
 META_SESSIONS = "sessions"
+# Handed to the runner factory with its options, never stored: the run folder's absolute path, against which a
+# runner resolves relative paths in its options (a detector model inside the folder), so a moved or copied run
+# folder still resumes.
+RUN_FOLDER_OPTION = "run_folder"
 
 
 class ExperimentError(ValueError):
@@ -393,7 +399,12 @@ def _parent_alive() -> bool:
     return parent is None or parent.is_alive()
 
 
-def _run_condition(task: _ConditionTask, on_trial: Callable[[str, bool], None],
+def is_error(record: TrialRecord) -> bool:
+    """The trial raised (its runner failed) rather than ran to an outcome."""
+    return record.reason.startswith(ERROR_REASON_PREFIX)
+
+
+def _run_condition(task: _ConditionTask, on_trial: Callable[[str, bool, bool], None],
                    should_stop: Callable[[], bool]) -> int:
     """Runs the missing trials of one condition; returns how many it ran."""
     condition = task.condition
@@ -419,7 +430,7 @@ def _run_condition(task: _ConditionTask, on_trial: Callable[[str, bool], None],
                 break
             store.write_trial(record)
             ran += 1
-            on_trial(condition.key, record.success)
+            on_trial(condition.key, record.success, is_error(record))
     return ran
 
 
@@ -433,7 +444,7 @@ def _init_worker(queue, stop_event) -> None:
 
 
 def _condition_worker(task: _ConditionTask) -> int:
-    ran = _run_condition(task, lambda key, success: _WORKER_QUEUE.put((key, success)), _WORKER_STOP.is_set)
+    ran = _run_condition(task, lambda key, success, error: _WORKER_QUEUE.put((key, success, error)), _WORKER_STOP.is_set)
     if not _parent_alive():
         # The pool's worker loop would wait for its dead parent's next task forever (measured: orphans of a
         # killed run idled for 45 min until killed by hand).
@@ -443,29 +454,30 @@ def _condition_worker(task: _ConditionTask) -> int:
 
 # --- progress ------------------------------------------------------------------------------------
 class _ProgressBars:
-    """One tqdm bar per condition with the running success rate of its stored trials."""
+    """One tqdm bar per condition with the running success rate of its stored trials, and their errors."""
 
     def __init__(self, conditions: Sequence[Condition], trials: int,
                  counts: Mapping[str, tuple[int, int]], enabled: bool):
         self._counts = dict(counts)
         self._bars = {}
         for position, condition in enumerate(conditions):
-            n, _ = self._counts[condition.key]
+            n = self._counts[condition.key][0]
             self._bars[condition.key] = tqdm(
                 total=max(trials, n), initial=n, desc=condition.key, position=position,
                 leave=True, disable=not enabled, dynamic_ncols=True, file=sys.stderr)
             self._show_rate(condition.key)
 
-    def trial_done(self, key: str, success: bool) -> None:
-        n, k = self._counts[key]
-        self._counts[key] = (n + 1, k + int(success))
+    def trial_done(self, key: str, success: bool, error: bool = False) -> None:
+        n, k, e = self._counts[key]
+        self._counts[key] = (n + 1, k + int(success), e + int(error))
         self._bars[key].update(1)
         self._show_rate(key)
 
     def _show_rate(self, key: str) -> None:
-        n, k = self._counts[key]
+        n, k, e = self._counts[key]
         if n:
-            self._bars[key].set_postfix_str(f"success {k}/{n} = {k / n:.0%}", refresh=False)
+            errors = f", ERRORS {e}" if e else ""
+            self._bars[key].set_postfix_str(f"success {k}/{n} = {k / n:.0%}{errors}", refresh=False)
 
     def close(self) -> None:
         for bar in self._bars.values():
@@ -475,10 +487,10 @@ class _ProgressBars:
 def _drain(queue, bars: _ProgressBars) -> None:
     while True:
         try:
-            key, success = queue.get_nowait()
+            key, success, error = queue.get_nowait()
         except queue_module.Empty:
             return
-        bars.trial_done(key, success)
+        bars.trial_done(key, success, error)
 
 
 def expected_cost(condition: Condition) -> tuple:
@@ -544,6 +556,34 @@ def _exclusive_folder(out_dir: Path):
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+def check_store(out_dir) -> None:
+    """Raises ExperimentError saying how to recover when `out_dir`'s trials.sqlite exists and is not a readable
+    store (truncated, overwritten, random bytes); nothing is written."""
+    path = Path(out_dir) / DB_FILENAME
+    if not path.exists():
+        return
+    try:
+        connection = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+        try:
+            problems = [row[0] for row in connection.execute("PRAGMA quick_check")]
+            if problems != ["ok"]:
+                raise sqlite3.DatabaseError("; ".join(problems[:3]))
+            tables = {row[0] for row in connection.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+            if tables and not {"trials", "moves", "meta"} <= tables:
+                raise sqlite3.DatabaseError(f"it has the tables {sorted(tables)}, not trials, moves and meta")
+        finally:
+            connection.close()
+    except sqlite3.DatabaseError as error:
+        raise ExperimentError(_corrupt_store_message(path, error)) from None
+
+
+def _corrupt_store_message(path: Path, error) -> str:
+    return (f"out_dir: the trial store {path} is corrupt ({error}); nothing was run or changed. To recover: start "
+            f"anew with another --out folder, or move {path.name} away and run again into this folder (without "
+            f"--resume, every condition starts from trial 0). The trials up to the last finished session are "
+            f"also in {path.parent / 'trials.csv'} and moves.csv (the CSV export), for reading and analysis")
+
+
 def _normalised(value):
     return json.loads(to_json(value, "meta"))
 
@@ -590,7 +630,7 @@ def _stored_counts(store: TrialStore, conditions: Sequence[Condition]) -> dict[s
     counts = {}
     for condition in conditions:
         trials = store.load_trials(condition.key)
-        counts[condition.key] = (len(trials), sum(t.success for t in trials))
+        counts[condition.key] = (len(trials), sum(t.success for t in trials), sum(map(is_error, trials)))
     return counts
 
 
@@ -608,7 +648,7 @@ def summarize_conditions(store: TrialStore, conditions: Sequence[Condition]) -> 
             "paper_success_rate": PAPER_RESULTS[experiment][condition.name],
             "paper_trials": PAPER_TRIALS[experiment][condition.name],
             "damaged": 0, "bound_hits": 0,
-            "errors": sum(t.reason.startswith(ERROR_REASON_PREFIX) for t in trials),
+            "errors": sum(map(is_error, trials)),
             "mean_moves": None, "mean_detector_firings": None,
             "wall_time_s": 0.0, "sim_time_s": 0.0,
         }
@@ -711,13 +751,18 @@ def run_conditions(conditions, trials: int, seed: int, workers: Optional[int], o
         "resume": bool(resume), "machine": run_metadata()[META_MACHINE],
     }
     started = time.perf_counter()
+    check_store(out_dir)
     with _exclusive_folder(out_dir):
-        with TrialStore.open_folder(out_dir) as store:
-            _prepare_store(store, out_dir, conditions, resume, expected_meta, session)
-            counts = _stored_counts(store, conditions)
+        try:
+            with TrialStore.open_folder(out_dir) as store:
+                _prepare_store(store, out_dir, conditions, resume, expected_meta, session)
+                counts = _stored_counts(store, conditions)
+        except sqlite3.DatabaseError as error:
+            raise ExperimentError(_corrupt_store_message(out_dir / DB_FILENAME, error)) from None
+        factory_options = {**options, RUN_FOLDER_OPTION: str(out_dir.resolve())}
         # A finished condition needs no worker (and no station built for it).
         tasks = [_ConditionTask(c, trials, seed, str(out_dir), factory, scenario_yaml,
-                                json.dumps(options, sort_keys=True), record_every)
+                                json.dumps(factory_options, sort_keys=True), record_every)
                  for c in conditions if counts[c.key][0] < trials]
         bars = _ProgressBars(conditions, trials, counts, enabled=progress)
         try:

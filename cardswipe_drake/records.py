@@ -31,6 +31,8 @@ from typing import Any, Iterable, Mapping, Optional
 import numpy as np
 
 DB_FILENAME = "trials.sqlite"
+# The reason of a trial whose runner raised: "error: <type>: <message>" (experiments.execute_trial).
+ERROR_REASON_PREFIX = "error: "
 SCHEMA_VERSION = 1
 
 META_SCHEMA_VERSION = "schema_version"

@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 import numpy as np  # noqa: E402
 
 from cardswipe_drake.records import (  # noqa: E402
-    META_MACHINE, META_SCENARIO_YAML, META_VERSIONS, TrialStore)
+    ERROR_REASON_PREFIX, META_MACHINE, META_SCENARIO_YAML, META_VERSIONS, TrialStore)
 
 # Success rates read from Fig. 8 / Fig. 9 and the text of §VI.
 PAPER_RESULTS = {
@@ -112,6 +112,7 @@ class ConditionSummary:
     wall_time_s: float
     sim_time_s: float
     seeds: tuple
+    errors: int = 0  # trials whose runner raised (counted as failures in k/n)
 
     @property
     def rate(self) -> float:
@@ -140,7 +141,8 @@ def summarize(store: TrialStore) -> dict[str, ConditionSummary]:
             mean_detector_firings=float(np.mean([t.detector_firings for t in trials])),
             wall_time_s=float(sum(t.wall_time_s or 0.0 for t in trials)),
             sim_time_s=float(sum(t.sim_time_s or 0.0 for t in trials)),
-            seeds=tuple(t.seed for t in trials))
+            seeds=tuple(t.seed for t in trials),
+            errors=sum(t.reason.startswith(ERROR_REASON_PREFIX) for t in trials))
     return summaries
 
 
@@ -277,8 +279,8 @@ def compact_ranges(values: Sequence[int]) -> str:
 def _results_table(summaries: Mapping[str, ConditionSummary]) -> list[str]:
     lines = [
         "| experiment | condition | paper rate | simulation k/n | simulation rate | "
-        "95 % Wilson CI | paper in CI | damaged | bound hits | mean moves | mean detector firings |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "95 % Wilson CI | paper in CI | damaged | bound hits | mean moves | mean detector firings | errors |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for condition, s in summaries.items():
         parsed = split_condition(condition)
@@ -293,7 +295,11 @@ def _results_table(summaries: Mapping[str, ConditionSummary]) -> list[str]:
         lines.append(
             f"| {experiment} | {key} | {paper} | {s.k}/{s.n} | {s.rate:.2f} | "
             f"[{low:.3f}, {high:.3f}] | {inside} | {s.damaged} | {s.bound_hits} | "
-            f"{s.mean_moves:.1f} | {s.mean_detector_firings:.1f} |")
+            f"{s.mean_moves:.1f} | {s.mean_detector_firings:.1f} | {s.errors} |")
+    errors = sum(s.errors for s in summaries.values())
+    if errors:
+        lines += ["", f"**{errors} trial(s) raised an error** and count as failures above: their reason in "
+                      f"trials.csv starts with `{ERROR_REASON_PREFIX}`."]
     return lines
 
 

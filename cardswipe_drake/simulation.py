@@ -27,6 +27,7 @@ SETTLE_TIME = 0.2  # s before a motion starts, so every run begins at rest
 # 0.03 mm into the head's wall (0.25 mm from the slot's centre line; the card's face is 0.38 mm from its own).
 SEATED_HEIGHT = 0.1e-3  # m
 HEAD_SIDE_AIM = 0.25e-3  # m toward the head wall
+MAX_OFFSET_MM = 10.0  # an aim 1 cm off the slot misses the reader; farther is a typo, not an experiment
 
 
 @dc.dataclass(frozen=True)
@@ -71,8 +72,10 @@ class SwipeRequest:
             raise ValueError(f"swipe direction {self.direction!r}: expected down or up")
         if not (np.isfinite(self.speed) and 0.005 <= self.speed <= 5.0):
             raise ValueError(f"swipe speed {self.speed!r}: expected 0.005..5 m/s")
-        if len(self.offset_mm) != 2 or not np.all(np.isfinite(self.offset_mm)):
-            raise ValueError(f"swipe offset_mm {self.offset_mm!r}: expected two finite numbers (across, up) in mm")
+        if (len(self.offset_mm) != 2 or not np.all(np.isfinite(self.offset_mm))
+                or np.max(np.abs(self.offset_mm)) > MAX_OFFSET_MM):
+            raise ValueError(f"swipe offset_mm {self.offset_mm!r}: expected two finite numbers (across, up) in mm, "
+                             f"each within +-{MAX_OFFSET_MM:g}")
         if not (np.isfinite(self.tilt_deg) and abs(self.tilt_deg) <= 45):
             raise ValueError(f"swipe tilt_deg {self.tilt_deg!r}: expected -45..45 degrees")
         if self.start not in ("in-gap", "outside"):
@@ -101,21 +104,24 @@ def plan_swipe(station, request: SwipeRequest = SwipeRequest(), settle: float = 
 
 
 def plan_motion(station, motion: str, duration: Optional[float] = None, speed: float = 0.3) -> MotionPlan:
-    """Resolves a named motion into joint space with InverseKinematics."""
+    """Resolves a named motion into joint space with InverseKinematics; `duration` (s) replaces the motion's own
+    when given."""
+    if duration is not None and not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration {duration!r}: expected a finite number of seconds > 0 (or None)")
     s = station.scenario
     if motion == "hold":
         q0 = solve_card_pose(station, card_pose_in_world(station, [0.0, 0.0, 0.06]), WAM_HOME)
-        return MotionPlan(motion, q0, None, duration or 2.0)
+        return MotionPlan(motion, q0, None, 2.0 if duration is None else duration)
     if motion in ("slot-swipe", "free-swipe"):
         plan = plan_swipe(station, SwipeRequest(speed=speed))
-        return dc.replace(plan, name=motion, duration=duration or plan.duration)
+        return dc.replace(plan, name=motion, duration=plan.duration if duration is None else duration)
     if motion == "press-wall":
         start = np.array([0.0, 0.0, SEATED_HEIGHT])
         # Toward the head's wall by 8 mm at the bottom edge: the slot holds the edge, so the card must bend.
         end = start + [0.0, s.reader.head_wall * 8e-3, 0.0]
         q0 = solve_card_pose(station, card_pose_in_world(station, start), WAM_HOME)
         trajectory = straight_line_trajectory(station, start, end, 1.0, SETTLE_TIME, q0)
-        return MotionPlan(motion, q0, trajectory, duration or SETTLE_TIME + 1.5)
+        return MotionPlan(motion, q0, trajectory, SETTLE_TIME + 1.5 if duration is None else duration)
     raise ValueError(f"motion {motion!r}: expected one of {', '.join(MOTIONS)}")
 
 

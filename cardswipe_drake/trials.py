@@ -4,14 +4,17 @@
 the runner it returns builds (and caches) one station per detector setting and slide direction, and runs each
 trial from rest at the experiment's start configuration, with the condition's k-NN memory.
 
-options: {"detector_model": path of a BackgroundModel .npz (required for conditions with the detector),
+options: {"detector_model": path of a BackgroundModel .npz (required for conditions with the detector), relative
+                           to options[experiments.RUN_FOLDER_OPTION] (the run folder) or absolute,
           "contact_monitor": False (default) or True: the station's contact statistics, which no trial reads}.
 """
 
+from pathlib import Path
 from typing import Dict, Optional, Tuple
 
 from pydrake.common.yaml import yaml_load_typed
 
+from .experiments import RUN_FOLDER_OPTION
 from .planner import SequencePlanner
 from .records import TrialRecord
 from .scenario import Scenario, validate
@@ -76,4 +79,9 @@ class PhysicsTrialRunner:
 def make_runner(scenario_yaml: str, options: Optional[dict] = None) -> PhysicsTrialRunner:
     scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
     validate(scenario)
-    return PhysicsTrialRunner(scenario, **(options or {}))
+    options = dict(options or {})
+    # A detector model inside the run folder is stored relative to it, so the folder can be moved.
+    folder = Path(options.pop(RUN_FOLDER_OPTION, "."))
+    if options.get("detector_model"):
+        options["detector_model"] = str(folder / options["detector_model"])
+    return PhysicsTrialRunner(scenario, **options)

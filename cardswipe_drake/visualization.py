@@ -31,18 +31,30 @@ def meshcat_recording(meshcat, html_path, frames_per_second: float = 50.0):
         Path(html_path).write_text(meshcat.StaticHtml())
 
 
+class DiagramOutputError(ValueError):
+    """The diagram cannot be drawn to the requested file (its kind, or Graphviz missing)."""
+
+
+def check_diagram_output(out: str) -> str:
+    """The picture format of `out` ("svg", "png", "pdf" or "dot"), checked before the diagram is built: raises
+    DiagramOutputError for another suffix, or when Graphviz's `dot` is needed and not installed."""
+    fmt = Path(out).suffix.lstrip(".").lower()
+    if fmt not in ("svg", "png", "pdf", "dot"):
+        raise DiagramOutputError(f"--out {out}: expected a .svg, .png, .pdf or .dot file name")
+    if fmt != "dot" and shutil.which("dot") is None:
+        raise DiagramOutputError(f"--out {out}: drawing a .{fmt} needs Graphviz's `dot`, which is not installed "
+                                 "(apt-get install graphviz); or write a .dot file")
+    return fmt
+
+
 def write_diagram(diagram, out: str, max_depth: int = 1) -> str:
-    """Writes the Diagram's Graphviz picture to out (.svg, .png or .dot); returns the path."""
+    """Writes the Diagram's Graphviz picture to out (.svg, .png, .pdf or .dot); returns the path."""
     out_path = Path(out)
+    fmt = check_diagram_output(out)
     dot = diagram.GetGraphvizString(max_depth=max_depth)
-    fmt = out_path.suffix.lstrip(".").lower()
     if fmt == "dot":
         out_path.write_text(dot)
         return str(out_path)
-    if fmt not in ("svg", "png", "pdf"):
-        raise ValueError(f"--out {out}: expected a .svg, .png, .pdf or .dot file name")
-    if shutil.which("dot") is None:
-        raise RuntimeError("Graphviz's `dot` is not installed (apt-get install graphviz), or write a .dot file")
     subprocess.run(["dot", f"-T{fmt}", "-o", str(out_path)], input=dot.encode(), check=True)
     return str(out_path)
 
