@@ -462,14 +462,21 @@ def _read_npz_fields(path: PathLike) -> dict:
                 try:
                     fields[name] = archive[name]
                 except _READ_ERRORS as error:  # a damaged member, or an object array that would need pickle
-                    raise BackgroundModelFileError(path, name, f"unreadable ({type(error).__name__}: {error})"
-                                                   ) from None
+                    raise BackgroundModelFileError(path, name, _unreadable(error)) from None
     except BackgroundModelFileError:
         raise
     except _READ_ERRORS as error:
         raise BackgroundModelFileError(path, None, f"truncated or corrupt ({type(error).__name__}: {error})"
                                        ) from None
     return fields
+
+
+def _unreadable(error: Exception) -> str:
+    """Why a member cannot be read, without numpy's advice to allow pickles (never load a pickle)."""
+    if "allow_pickle" in str(error) or "pickle" in str(error).lower():
+        return "holds Python objects (pickled data), which are never loaded; write the file again with " \
+               "`cardswipe calibrate`"
+    return f"unreadable ({type(error).__name__}: {error})"
 
 
 def load_torques(path: PathLike) -> tuple:
@@ -490,8 +497,7 @@ def load_torques(path: PathLike) -> tuple:
     except BackgroundModelFileError:
         raise
     except _READ_ERRORS as error:
-        raise BackgroundModelFileError(path, None, f"truncated or corrupt ({type(error).__name__}); rerun "
-                                                   "`cardswipe calibrate` to write it again") from None
+        raise BackgroundModelFileError(path, None, _unreadable(error)) from None
     if torques.dtype.kind != "f" or torques.ndim != 2 or torques.shape[1] != NUM_JOINTS:
         raise BackgroundModelFileError(path, "torques", f"expected floats of shape (n, {NUM_JOINTS}), got "
                                                         f"{torques.dtype} {torques.shape}")
