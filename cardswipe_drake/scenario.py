@@ -282,13 +282,19 @@ def _load_document(path: Path, defaults: Scenario, where: str) -> Scenario:
     except (OSError, UnicodeDecodeError) as e:
         raise ScenarioError(f"scenario {where}: cannot be read ({e})") from None
     data = _parse_yaml(text, where)
-    if data is None and yaml.compose(text) is None:
+    if data is None and _is_empty_document(text):
         return defaults
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario {where}: the top level is {_plain_kind(data)}; expected a mapping of "
                             "scenario keys (e.g. `seed: 1`), or an empty file for no changes")
     _check_tree(data, Scenario(), "", where)
     return _load_yaml(Scenario, data=text, defaults=defaults, where=where)
+
+
+def _is_empty_document(text: str) -> bool:
+    """Nothing but comments, blank lines or a bare `---`, as opposed to an explicit `null` or `~`."""
+    node = yaml.compose(text, Loader=yaml.SafeLoader)
+    return node is None or (isinstance(node, yaml.ScalarNode) and node.value == "")
 
 
 def _check_tree(data: dict, node, prefix: str, where: str) -> None:

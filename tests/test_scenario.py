@@ -55,3 +55,89 @@ def test_bad_file_names_the_file_and_the_key(tmp_path):
     path.write_text("reader: [1, 2\n")
     with pytest.raises(ScenarioError, match="bad.yaml"):
         load_scenario(path)
+
+
+def test_every_field_has_its_range_and_every_range_its_field():
+    from cardswipe_drake.scenario import Scenario
+    from cardswipe_drake.scenario_fields import FIELD_SPECS, leaf_fields
+    assert [key for key, _, _ in leaf_fields(Scenario())] == list(FIELD_SPECS)
+
+
+@pytest.mark.parametrize("override", [
+    "reader.yaw_deg=nan", "reader.yaw_deg=.nan", "sap_near_rigid_threshold=nan", "card.hinge_rotor_inertia=.inf",
+    "reader.slot_floor_position=[0.8, .nan, 0.6]", "seed=100000000000000000000", "sensing.torque_noise_std=-.inf",
+    "anchors.end_offset=.nan", "controller.kd=[1, 1, 1, 1, 1, 1, 1e400]"])
+def test_non_finite_or_absurd_values_are_refused_before_drake_sees_them(override):
+    key = override.partition("=")[0]
+    with pytest.raises(ScenarioError) as error:
+        load_scenario(overrides=[override])
+    assert key in str(error.value).replace(f"--set {override}", "")
+
+
+def test_the_built_tree_is_checked_too():
+    """The same table guards a Scenario built in Python, which no YAML check saw."""
+    from cardswipe_drake.scenario import validate
+    s = load_scenario()
+    s.card.hinge_rotor_inertia = float("inf")
+    with pytest.raises(ScenarioError, match="card.hinge_rotor_inertia"):
+        validate(s)
+
+
+def test_numbers_in_yaml_1_2_notation_are_numbers():
+    s = load_scenario(overrides=["reader.gap=1.3e-3", "card.youngs_modulus=3e9"])
+    assert (s.reader.gap, s.card.youngs_modulus) == (1.3e-3, 3e9)
+
+
+def test_a_duplicate_key_is_refused_with_its_line(tmp_path):
+    path = tmp_path / "dup.yaml"
+    path.write_text("seed: 1\nreader:\n  gap: 0.0013\nseed: 2\n")
+    with pytest.raises(ScenarioError, match=r"dup.yaml.*'seed' appears twice.*line 4"):
+        load_scenario(path)
+    path.write_text("reader:\n  gap: 0.0013\n  gap: 0.0014\n")
+    with pytest.raises(ScenarioError, match="'gap' appears twice"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("text", ["", "\n\n", "# nothing to change\n", "---\n"])
+def test_an_empty_overlay_changes_nothing(tmp_path, text):
+    path = tmp_path / "empty.yaml"
+    path.write_text(text)
+    assert load_scenario(path) == load_scenario()
+
+
+@pytest.mark.parametrize("text, words", [
+    ("- seed: 1\n", "the top level is a list"),
+    ("null\n", "the top level is null"),
+    ("~\n", "the top level is null"),
+    ("42\n", "the top level is a number"),
+    ("reader: 1\n", "reader is a section, not a value"),
+    ("reader:\n", "reader is a section, not a value (it is null"),
+    ("reader:\n  gap: [1, 2]\n", "reader.gap is a list"),
+    ("!!python/object/apply:os.system ['true']\n", "not valid YAML"),
+])
+def test_a_file_of_the_wrong_shape_is_said_in_plain_words(tmp_path, text, words):
+    path = tmp_path / "shape.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as error:
+        load_scenario(path)
+    assert words in str(error.value) and "shape.yaml" in str(error.value)
+    assert "<class" not in str(error.value) and "NoneType" not in str(error.value)
+
+
+def test_a_section_given_a_value_names_its_keys():
+    with pytest.raises(ScenarioError) as error:
+        load_scenario(overrides=["reader=1"])
+    assert "reader is a section" in str(error.value) and "reader.gap" not in str(error.value).split(";")[0]
+    assert "gap" in str(error.value) and "--set reader.present=" in str(error.value)
+
+
+def test_scenario_keys_lists_every_key_with_type_default_unit_and_comment():
+    from cardswipe_drake.scenario import scenario_keys
+    from cardswipe_drake.scenario_fields import FIELD_SPECS
+    rows = {row["key"]: row for row in scenario_keys()}
+    assert list(rows) == list(FIELD_SPECS)
+    gap = rows["reader.gap"]
+    assert (gap["type"], gap["default"], gap["unit"]) == ("float", load_scenario().reader.gap, "m")
+    assert "slot width" in gap["comment"] and "> 0" in gap["accepts"]
+    assert rows["controller.kp"]["type"] == "list[float]" and len(rows["controller.kp"]["default"]) == 7
+    assert "stick-slip" in rows["card.friction"]["comment"]  # a comment on the lines above the field
