@@ -230,6 +230,15 @@ def _run_experiments(args, conditions) -> int:
     return 0
 
 
+def cmd_restore(args) -> int:
+    from . import experiments
+    check_output_folder(args.out, "--out")
+    count = experiments.restore_from_csv(args.run_dir, args.out)
+    print(f"restored {count} trials from {Path(args.run_dir) / 'trials.csv'} into {Path(args.out) / 'trials.sqlite'}; "
+          f"continue with the run's command and --resume --out {args.out}")
+    return 0
+
+
 def cmd_experiment(args) -> int:
     from . import experiments
     return _run_experiments(args, experiments.conditions_for(args.exp, args.condition))
@@ -395,6 +404,14 @@ def build_parser() -> argparse.ArgumentParser:
               _example("cardswipe reproduce --trials 100 --out runs/paper"), EXPERIMENT_EXIT)
     _experiment_args(p)
     p.set_defaults(run=cmd_reproduce)
+
+    p = _verb(verbs, "restore", "a new trial store from a run folder's CSV export (when its trials.sqlite is "
+                                "damaged), to continue with --resume",
+              _example("cardswipe restore runs/exp1 --out runs/exp1-restored",
+                       "cardswipe experiment --exp 1 --out runs/exp1-restored --resume"))
+    p.add_argument("run_dir", metavar="RUN_DIR", help="the run folder holding trials.csv, moves.csv and meta.csv")
+    p.add_argument("--out", required=True, metavar="DIR", help="the new run folder (must not hold a trials.sqlite)")
+    p.set_defaults(run=cmd_restore)
 
     p = _verb(verbs, "diagram", "draw the wired Diagram (GetGraphvizString; .svg/.png/.pdf need Graphviz)",
               _example("cardswipe diagram --out diagram.svg"))

@@ -52,6 +52,7 @@ import json
 import multiprocessing
 import os
 import queue as queue_module
+import shutil
 import sqlite3
 import sys
 import time
@@ -69,7 +70,8 @@ from tqdm import tqdm
 from cardswipe_drake.learner import PhaseModel, make_phase_models
 from cardswipe_drake.planner import PHASE_MOVE
 from cardswipe_drake.records import (
-    DB_FILENAME, ERROR_REASON_PREFIX, META_MACHINE, META_SCENARIO_YAML, META_SEEDS, TrialRecord, TrialStore, to_json,
+    DB_FILENAME, ERROR_REASON_PREFIX, META_MACHINE, META_SCENARIO_YAML, META_SEEDS, RecordsInputError, TrialRecord,
+    TrialStore, to_json,
     run_metadata)
 from cardswipe_drake.report import (
     PAPER_LABELS, PAPER_RESULTS, PAPER_TRIALS, REPORT_FILENAME, summarize, wilson_interval,
@@ -578,10 +580,33 @@ def check_store(out_dir) -> None:
 
 
 def _corrupt_store_message(path: Path, error) -> str:
-    return (f"out_dir: the trial store {path} is corrupt ({error}); nothing was run or changed. To recover: start "
-            f"anew with another --out folder, or move {path.name} away and run again into this folder (without "
-            f"--resume, every condition starts from trial 0). The trials up to the last finished session are "
-            f"also in {path.parent / 'trials.csv'} and moves.csv (the CSV export), for reading and analysis")
+    return (f"out_dir: the trial store {path} is corrupt ({error}); nothing was run or changed. To recover: "
+            f"resume in a new folder from the CSV export beside it (trials.csv, moves.csv, meta.csv: the trials up "
+            f"to the last finished session) with `cardswipe restore {path.parent} --out NEW` and then the same "
+            f"command with --resume --out NEW; or start anew with another --out folder")
+
+
+def restore_from_csv(run_dir, out_dir) -> int:
+    """A new trial store in `out_dir` from the CSV export of `run_dir` (trials.csv, moves.csv, meta.csv), with
+    its background_model.npz, so that a run whose trials.sqlite was damaged continues with --resume. Returns the
+    number of trials restored. Raises ExperimentError."""
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    if (out_dir / DB_FILENAME).exists():
+        raise ExperimentError(f"out_dir: {out_dir / DB_FILENAME} exists; restore into a new folder (nothing was "
+                              "changed)")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ExperimentError(f"out_dir: {out_dir} is a file, not a folder")
+    try:
+        with TrialStore.open_folder(out_dir) as store:
+            count = store.import_csv(run_dir)
+            store.export_csv(out_dir)
+    except RecordsInputError as error:
+        (out_dir / DB_FILENAME).unlink(missing_ok=True)
+        raise ExperimentError(f"restore: {error}") from None
+    model = run_dir / "background_model.npz"
+    if model.is_file() and not (out_dir / model.name).exists():
+        shutil.copy2(model, out_dir / model.name)
+    return count
 
 
 def _normalised(value):

@@ -254,6 +254,20 @@ def _move_from_row(row: sqlite3.Row) -> dict:
     }
 
 
+def _csv_value(text: str, sql_type: str, nullable: bool, where: str):
+    """A CSV cell back as the SQLite value `export_csv` wrote (None was written as an empty cell)."""
+    if text == "" and nullable:
+        return None
+    try:
+        if sql_type == "INTEGER":
+            return int(text)
+        if sql_type == "REAL":
+            return float(text)
+    except ValueError:
+        raise RecordsInputError(f"{where}: expected {sql_type.lower()}, got {text!r}") from None
+    return text
+
+
 class TrialStore:
     """SQLite store of trials, moves and run metadata; see the module docstring.
 
@@ -402,6 +416,43 @@ class TrialStore:
                 writer.writerows(cursor)
             written[table] = path
         return written
+
+    def import_csv(self, folder) -> int:
+        """Fills this (empty) store from the trials.csv, moves.csv and meta.csv that `export_csv` wrote into
+        `folder`, in one transaction: how a run whose trials.sqlite was damaged continues in a new folder.
+        Returns the number of trials imported. Raises RecordsInputError naming the file and row at fault."""
+        folder = Path(folder)
+        if self.conditions():
+            raise RecordsInputError(f"path: {self._path} already holds trials; import into an empty store")
+        tables = {}
+        for table in ("trials", "moves", "meta"):
+            path = folder / f"{table}.csv"
+            if not path.is_file():
+                raise RecordsInputError(f"{path}: no such file (written by the export at the end of each session)")
+            columns = {row["name"]: (row["type"], not row["notnull"])
+                       for row in self._conn.execute(f"PRAGMA table_info({table})")}
+            with open(path, newline="", encoding="utf-8") as stream:
+                reader = csv.reader(stream)
+                header = next(reader, None)
+                if header is None or set(header) != set(columns):
+                    raise RecordsInputError(f"{path}: expected the columns {sorted(columns)}, got {header}")
+                rows = [tuple(_csv_value(value, *columns[name], f"{path} row {number}, column {name}")
+                              for name, value in zip(header, row))
+                        for number, row in enumerate(reader, start=2)]
+            tables[table] = (header, rows)
+        self._conn.execute("BEGIN IMMEDIATE")
+        try:
+            for table in ("trials", "moves", "meta"):
+                header, rows = tables[table]
+                verb = "INSERT OR REPLACE" if table == "meta" else "INSERT"
+                self._conn.executemany(
+                    f"{verb} INTO {table} ({', '.join(header)}) VALUES ({', '.join('?' * len(header))})", rows)
+        except sqlite3.Error as error:
+            self._conn.execute("ROLLBACK")
+            raise RecordsInputError(f"{folder}: the CSV export does not fit the store ({error})") from error
+        self._conn.execute("COMMIT")
+        self._check_schema_version()
+        return len(tables["trials"][1])
 
     # --- internals ---------------------------------------------------------------------------
     def _check_schema_version(self) -> None:

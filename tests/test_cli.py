@@ -318,3 +318,26 @@ def test_a_moved_run_folder_resumes(tmp_path):
     connection = sqlite3.connect(moved / "trials.sqlite")
     assert connection.execute("SELECT COUNT(*) FROM trials").fetchone()[0] == 2
     connection.close()
+
+
+def make_scripted_runner(scenario_yaml, options):
+    """A SCRIPTED STAND-IN (sequencing logic only): the stand-in of test_experiments."""
+    from test_experiments import FakeReaderRunner
+    return FakeReaderRunner(scenario_yaml, {})
+
+
+def test_restore_continues_a_damaged_run_in_a_new_folder(tmp_path, monkeypatch):
+    monkeypatch.setattr(cli, "TRIAL_RUNNER_FACTORY", f"{__name__}:make_scripted_runner")
+    args = ["experiment", "--exp", "1", "--condition", "learning", "--workers", "1", "--json"]
+    assert run_cli(*args, "--trials", "2", "--out", tmp_path / "run")[0] == 0
+    (tmp_path / "run" / "trials.sqlite").write_bytes(b"overwritten by mistake")
+    rc, _, err = run_cli(*args, "--trials", "4", "--out", tmp_path / "run", "--resume")
+    assert rc == 2 and "cardswipe restore" in err
+    rc, out, err = run_cli("restore", tmp_path / "run", "--out", tmp_path / "new")
+    assert rc == 0 and "restored 2 trials" in out, err
+    rc, out, err = run_cli(*args, "--trials", "4", "--out", tmp_path / "new", "--resume")
+    assert rc == 0 and json.loads(out)["exp1/learning"]["trials"] == 4, err
+    rc, _, err = run_cli("restore", tmp_path / "run", "--out", tmp_path / "new")
+    assert rc == 2 and "new folder" in err
+    rc, _, err = run_cli("restore", tmp_path / "nothing-here", "--out", tmp_path / "newer")
+    assert rc == 2 and "trials.csv: no such file" in err, err

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from cardswipe_drake.experiments import (
-    CONDITIONS, DIRECTION_DOWN, DIRECTION_UP, ERROR_REASON_PREFIX, ExperimentError,
+    CONDITIONS, DIRECTION_DOWN, DIRECTION_UP, ERROR_REASON_PREFIX, ExperimentError, restore_from_csv,
     all_conditions, condition_by_key, conditions_for, execute_trial, make_models,
     rebuild_models, replay_path, run_conditions, trial_seed)
 from cardswipe_drake.planner import MoveOutcome, SequencePlanner
@@ -418,3 +418,52 @@ def test_a_terminated_pool_run_stops_its_workers_and_resumes(tmp_path):
     run(out, [CONDITIONS["exp1/both"], CONDITIONS["exp2/top-down"]], trials=40, workers=2, resume=True,
         options=options)
     assert _stored_count(out) == 80
+
+
+def test_a_damaged_store_continues_in_a_new_folder_from_its_csv_export(tmp_path):
+    """Resume from the CSV export into a new folder equals an uninterrupted run."""
+    condition = CONDITIONS["exp2/top-down"]
+    run(tmp_path / "straight", [condition], trials=6)
+    run(tmp_path / "damaged", [condition], trials=3)
+    db = tmp_path / "damaged" / DB_FILENAME
+    db.write_bytes(db.read_bytes()[:1000])
+    with pytest.raises(ExperimentError, match=r"corrupt.*cardswipe restore"):
+        run(tmp_path / "damaged", [condition], trials=6, resume=True)
+    assert restore_from_csv(tmp_path / "damaged", tmp_path / "restored") == 3
+    run(tmp_path / "restored", [condition], trials=6, resume=True)
+    assert stored_rows(tmp_path / "restored") == stored_rows(tmp_path / "straight")
+    with pytest.raises(ExperimentError, match="restore into a new folder"):
+        restore_from_csv(tmp_path / "damaged", tmp_path / "restored")
+
+
+def test_a_raising_real_trial_is_recorded_and_the_batch_goes_on(tmp_path):
+    """Real parts: the physics runner with an unreadable detector model raises in each trial (the CLI's preflight
+    refuses this before the first trial; the library records it and goes on)."""
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a model")
+    summary = run_conditions([CONDITIONS["exp1/detector"]], 2, 0, 1, tmp_path / "run", False,
+                             "cardswipe_drake.trials:make_runner", progress=False, scenario_yaml=SCENARIO,
+                             runner_options={"detector_model": str(bad)})
+    assert summary["exp1/detector"]["trials"] == 2 and summary["exp1/detector"]["errors"] == 2
+    with TrialStore.open_folder(tmp_path / "run") as store:
+        reasons = [t.reason for t in store.load_trials("exp1/detector")]
+    assert all(r.startswith(ERROR_REASON_PREFIX + "BackgroundModelFileError") and "bad.npz" in r for r in reasons)
+    assert "raised an error" in (tmp_path / "run" / "report.md").read_text()
+
+
+FACTORY_OPTIONS_SEEN = []
+
+
+def make_recording_runner(scenario_yaml, options):
+    FACTORY_OPTIONS_SEEN.append(dict(options))
+    return FakeReaderRunner(scenario_yaml, options)
+
+
+def test_the_run_folder_reaches_the_runner_but_not_the_stored_meta(tmp_path):
+    from cardswipe_drake.experiments import RUN_FOLDER_OPTION
+    FACTORY_OPTIONS_SEEN.clear()
+    run_conditions([CONDITIONS["exp1/both"]], 1, 0, 1, tmp_path / "run", False, f"{__name__}:make_recording_runner",
+                   progress=False, scenario_yaml=SCENARIO, runner_options={"n_candidates": 8})
+    assert FACTORY_OPTIONS_SEEN == [{"n_candidates": 8, RUN_FOLDER_OPTION: str((tmp_path / "run").resolve())}]
+    with TrialStore.open_folder(tmp_path / "run") as store:
+        assert store.meta()["runner"]["options"] == {"n_candidates": 8}
