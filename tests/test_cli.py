@@ -1,10 +1,27 @@
 """The cardswipe command line: a thin layer, so these check its contract (keys, exit codes, files)."""
 
+import contextlib
+import importlib.metadata
+import io
 import json
+import os
+import shutil
+import sqlite3
 import subprocess
 import sys
+import traceback
+from pathlib import Path
 
+import numpy as np
 import pytest
+import yaml
+
+from cardswipe_drake import cli
+from cardswipe_drake.detector import BackgroundModel
+from cardswipe_drake.records import TrialStore
+from cardswipe_drake.scenario import load_scenario
+from cardswipe_drake.scenario_fields import FIELD_SPECS
+from test_experiments import FakeReaderRunner  # the scripted stand-in of the experiment runner
 
 SIMULATE_KEYS = {"sim_time_s", "wall_time_s", "realtime_factor", "time_step_s", "contact_model",
                  "hydroelastic_contact_steps", "peak_contact_force_n", "max_bend_deg", "card_left_gap"}
@@ -52,25 +69,6 @@ def test_diagram_draws_the_wired_systems(tmp_path):
 
 
 # --- in-process runs: bad input is refused before any work, by name ---------------------------------------------
-import contextlib  # noqa: E402
-import importlib.metadata  # noqa: E402
-import io  # noqa: E402
-import os  # noqa: E402
-import shutil  # noqa: E402
-import sqlite3  # noqa: E402
-import traceback  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-import yaml  # noqa: E402
-
-from cardswipe_drake import cli  # noqa: E402
-from cardswipe_drake.detector import BackgroundModel  # noqa: E402
-from cardswipe_drake.records import TrialStore  # noqa: E402
-from cardswipe_drake.scenario import load_scenario  # noqa: E402
-from cardswipe_drake.scenario_fields import FIELD_SPECS  # noqa: E402
-
-
 def run_cli(*argv):
     """(exit status, stdout, stderr) of cli.main in this process; an escaping exception is reported as
     "traceback", which no test accepts."""
@@ -271,7 +269,6 @@ def test_resume_on_a_corrupt_store_says_where_and_how_to_recover(tmp_path, damag
 
 def make_runner_failing_at_trial_1(scenario_yaml, options):
     """A SCRIPTED STAND-IN (sequencing logic only): the stand-in of test_experiments, raising in trial 1."""
-    from test_experiments import FakeReaderRunner
     runner = FakeReaderRunner(scenario_yaml, {})
 
     def run(condition, trial_index, seed, models, record_html):
@@ -322,7 +319,6 @@ def test_a_moved_run_folder_resumes(tmp_path):
 
 def make_scripted_runner(scenario_yaml, options):
     """A SCRIPTED STAND-IN (sequencing logic only): the stand-in of test_experiments."""
-    from test_experiments import FakeReaderRunner
     return FakeReaderRunner(scenario_yaml, {})
 
 
