@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from .cli_args import OFFSET_LIMIT_MM, HelpFormatter, float_in, int_in, offset_mm
 from .outputs import OutputPathError, check_output_file, check_output_folder
@@ -431,7 +432,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="show: the scenario after --scenario and --set, as YAML; keys: every key with its type, "
                         "default, unit, accepted values and comment")
     _scenario_args(p)
-    p.add_argument("--json", action="store_true", help="keys: print one JSON list instead of a table")
+    p.add_argument("--json", action="store_true", help="print JSON instead of YAML (show) or of a table (keys)")
     p.set_defaults(run=cmd_scenario)
     return parser
 
@@ -448,7 +449,8 @@ def _version_text() -> str:
 def cmd_scenario(args) -> int:
     from .scenario import scenario_keys, scenario_to_yaml
     if args.what == "show":
-        print(scenario_to_yaml(_load(args)), end="")
+        text = scenario_to_yaml(_load(args))
+        print(json.dumps(yaml.safe_load(text), indent=2) if args.json else text, end="\n" if args.json else "")
         return 0
     _load(args)  # a bad --scenario or --set is an error here too
     rows = scenario_keys()

@@ -472,8 +472,8 @@ class _ProgressBars:
     def trial_done(self, key: str, success: bool, error: bool = False) -> None:
         n, k, e = self._counts[key]
         self._counts[key] = (n + 1, k + int(success), e + int(error))
+        self._show_rate(key)  # before update(), which draws: the bar shows this trial's counts, not the last's
         self._bars[key].update(1)
-        self._show_rate(key)
 
     def _show_rate(self, key: str) -> None:
         n, k, e = self._counts[key]

@@ -184,6 +184,8 @@ def test_scenario_show_prints_the_effective_scenario(tmp_path):
     assert (shown["seed"], shown["reader"]["gap"], shown["card"]["friction"]) == (9, 0.0014, 0.3)
     (tmp_path / "shown.yaml").write_text(out)
     assert load_scenario(tmp_path / "shown.yaml") == load_scenario(overlay, ["card.friction=0.3"])
+    rc, out_json, _ = run_cli("scenario", "show", "--scenario", overlay, "--set", "card.friction=0.3", "--json")
+    assert rc == 0 and json.loads(out_json) == shown
 
 
 def test_scenario_keys_lists_every_key():
