@@ -320,7 +320,7 @@ def _example(*lines: str) -> str:
 
 def _verb(verbs, name: str, help_text: str, example: str, extra: str = ""):
     return verbs.add_parser(name, help=help_text, description=help_text[0].upper() + help_text[1:] + ".",
-                            epilog=(extra + "\n" if extra else "") + example, formatter_class=HelpFormatter)
+                            epilog=(extra + "\n\n" if extra else "") + example, formatter_class=HelpFormatter)
 
 
 def build_parser() -> argparse.ArgumentParser:
