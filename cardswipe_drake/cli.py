@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .cli_args import OFFSET_LIMIT_MM, HelpFormatter, float_in, int_in, offset_mm
+from .cli_args import HelpFormatter, float_in, int_in, offset_mm
 from .outputs import OutputPathError, check_output_file, check_output_folder
 
 
@@ -348,8 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float_in(0.005, 5.0, "m/s"), default=0.3, metavar="M_PER_S",
                    help="mean slide speed, m/s")
     p.add_argument("--offset-mm", type=offset_mm, default=(0.0, 0.0), metavar="DX,DY",
-                   help=f"aim error in mm, each within +-{OFFSET_LIMIT_MM:g}: across the gap (toward the head +), "
-                        "above the floor (default: 0,0)")
+                   help="aim error in mm: across the gap (toward the head +, -30 to 30), above the floor "
+                        "(-10 to 30) (default: 0,0)")
     p.add_argument("--tilt-deg", type=float_in(-45.0, 45.0, "degrees"), default=0.0, metavar="DEG",
                    help="card leaning toward a wall, degrees")
     p.add_argument("--start", default="in-gap", choices=["in-gap", "outside"],

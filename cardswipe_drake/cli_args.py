@@ -4,7 +4,7 @@
 import argparse
 import math
 
-from .simulation import MAX_OFFSET_MM
+from .simulation import describe_offset_range, offset_in_range
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -59,12 +59,9 @@ def int_in(low: int, high: int):
     return parse
 
 
-OFFSET_LIMIT_MM = MAX_OFFSET_MM
-
-
 def offset_mm(text: str) -> tuple:
-    """An argparse type: "DX,DY" in mm, each finite and within +-OFFSET_LIMIT_MM."""
-    kind = f"two numbers DX,DY in mm, each from -{OFFSET_LIMIT_MM:g} to {OFFSET_LIMIT_MM:g}, e.g. 0.2,0"
+    """An argparse type: "DX,DY" in mm, inside simulation.OFFSET_RANGE_MM."""
+    kind = f"two numbers DX,DY in mm ({describe_offset_range()}), e.g. 0.2,0"
     parts = text.split(",")
     if len(parts) != 2:
         raise argparse.ArgumentTypeError(f"expected {kind}, got {text!r}")
@@ -72,6 +69,6 @@ def offset_mm(text: str) -> tuple:
         values = tuple(_number(part, kind) for part in parts)
     except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(f"expected {kind}, got {text!r}") from None
-    if any(abs(v) > OFFSET_LIMIT_MM for v in values):
+    if not offset_in_range(values):
         raise argparse.ArgumentTypeError(f"expected {kind}, got {text!r}")
     return values

@@ -27,7 +27,10 @@ SETTLE_TIME = 0.2  # s before a motion starts, so every run begins at rest
 # 0.03 mm into the head's wall (0.25 mm from the slot's centre line; the card's face is 0.38 mm from its own).
 SEATED_HEIGHT = 0.1e-3  # m
 HEAD_SIDE_AIM = 0.25e-3  # m toward the head wall
-MAX_OFFSET_MM = 10.0  # an aim 1 cm off the slot misses the reader; farther is a typo, not an experiment
+# The aim errors a swipe takes (mm), across the gap and above the floor: up to a card missing the reader (its
+# body is 26 mm across, its top face 18 mm above the floor; the tests aim 15 mm across and 25 mm up) and down to
+# the fixture board (9 mm below the floor). Farther is a typo, not an experiment (e.g. 40,40).
+OFFSET_RANGE_MM = ((-30.0, 30.0), (-10.0, 30.0))
 
 
 @dc.dataclass(frozen=True)
@@ -72,14 +75,24 @@ class SwipeRequest:
             raise ValueError(f"swipe direction {self.direction!r}: expected down or up")
         if not (np.isfinite(self.speed) and 0.005 <= self.speed <= 5.0):
             raise ValueError(f"swipe speed {self.speed!r}: expected 0.005..5 m/s")
-        if (len(self.offset_mm) != 2 or not np.all(np.isfinite(self.offset_mm))
-                or np.max(np.abs(self.offset_mm)) > MAX_OFFSET_MM):
+        if not offset_in_range(self.offset_mm):
             raise ValueError(f"swipe offset_mm {self.offset_mm!r}: expected two finite numbers (across, up) in mm, "
-                             f"each within +-{MAX_OFFSET_MM:g}")
+                             f"{describe_offset_range()}")
         if not (np.isfinite(self.tilt_deg) and abs(self.tilt_deg) <= 45):
             raise ValueError(f"swipe tilt_deg {self.tilt_deg!r}: expected -45..45 degrees")
         if self.start not in ("in-gap", "outside"):
             raise ValueError(f"swipe start {self.start!r}: expected in-gap or outside")
+
+
+def offset_in_range(offset_mm) -> bool:
+    """Two finite aim errors (across, up) in mm, each inside OFFSET_RANGE_MM."""
+    return (len(offset_mm) == 2 and all(np.isfinite(v) for v in offset_mm)
+            and all(low <= v <= high for v, (low, high) in zip(offset_mm, OFFSET_RANGE_MM)))
+
+
+def describe_offset_range() -> str:
+    (a_low, a_high), (u_low, u_high) = OFFSET_RANGE_MM
+    return f"across {a_low:g} to {a_high:g}, up {u_low:g} to {u_high:g}"
 
 
 def slot_path(scenario: Scenario, request: SwipeRequest = SwipeRequest()):
