@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 import numpy as np  # noqa: E402
 
 from cardswipe_drake.records import (  # noqa: E402
-    META_MACHINE, META_SCENARIO_YAML, META_VERSIONS, TrialStore)
+    ERROR_REASON_PREFIX, META_MACHINE, META_SCENARIO_YAML, META_VERSIONS, TrialStore)
 
 # Success rates read from Fig. 8 / Fig. 9 and the text of §VI.
 PAPER_RESULTS = {
@@ -121,6 +121,7 @@ class ConditionSummary:
     wall_time_s: float
     sim_time_s: float
     seeds: tuple
+    errors: int = 0  # trials whose runner raised (counted as failures in k/n)
     first_read: Optional[int] = None  # trial index of the first successful sequence (None: no read)
     damaged_first_half: int = 0  # damaged trials in the first half of the run (by trial index)
     # Trial index of the first damaged trial (None: none). The paper's "neither" ran until the experimenter
@@ -162,7 +163,8 @@ def summarize(store: TrialStore) -> dict[str, ConditionSummary]:
             seeds=tuple(t.seed for t in trials),
             first_read=min((t.trial_index for t in trials if t.success), default=None),
             damaged_first_half=sum(t.damaged for t in trials if t.trial_index < (len(trials) + 1) // 2),
-            first_damage=min((t.trial_index for t in trials if t.damaged), default=None))
+            first_damage=min((t.trial_index for t in trials if t.damaged), default=None),
+            errors=sum(t.reason.startswith(ERROR_REASON_PREFIX) for t in trials))
     return summaries
 
 
@@ -300,8 +302,8 @@ def _results_table(summaries: Mapping[str, ConditionSummary]) -> list[str]:
     lines = [
         "| experiment | condition | paper rate | simulation k/n | simulation rate | "
         "95 % Wilson CI | paper in CI | first read | damaged (first half) | first damage | paper's damage | "
-        "bound hits | mean moves | mean detector firings |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "bound hits | mean moves | mean detector firings | errors |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for condition, s in summaries.items():
         parsed = split_condition(condition)
@@ -320,7 +322,11 @@ def _results_table(summaries: Mapping[str, ConditionSummary]) -> list[str]:
             f"| {experiment} | {key} | {paper} | {s.k}/{s.n} | {s.rate:.2f} | "
             f"[{low:.3f}, {high:.3f}] | {inside} | {first_read} | {s.damaged} ({s.damaged_first_half}) | "
             f"{first_damage} | {paper_damage} | {s.bound_hits} | "
-            f"{s.mean_moves:.1f} | {s.mean_detector_firings:.1f} |")
+            f"{s.mean_moves:.1f} | {s.mean_detector_firings:.1f} | {s.errors} |")
+    errors = sum(s.errors for s in summaries.values())
+    if errors:
+        lines += ["", f"**{errors} trial(s) raised an error** and count as failures above: their reason in "
+                      f"trials.csv starts with `{ERROR_REASON_PREFIX}`."]
     return lines
 
 
