@@ -172,13 +172,17 @@ def start_configuration(station, phases, direction: str, anchors) -> np.ndarray:
 
 
 def run_sequence(station, planner: SequencePlanner, q_start, time_limit: Optional[float] = None,
-                 record_html: Optional[str] = None, seed: Optional[int] = None) -> Dict:
+                 record_html: Optional[str] = None, seed: Optional[int] = None, realtime_rate: float = 0.0) -> Dict:
     """Simulates one behavioural sequence on a station built with_sequencer=True, from rest at q_start,
     until the planner is done (or `time_limit` simulated seconds, a backstop behind the planner's bound).
-    Returns the planner's result and what the physics saw (with the station's 500 Hz logs)."""
+    Returns the planner's result and what the physics saw (with the station's 500 Hz logs).
+    `realtime_rate`: see simulation.make_simulator (1.0 to watch it live in Meshcat)."""
     from .simulation import make_simulator
     sequencer = station.systems["sequencer"]
-    simulator = make_simulator(station, q_start, seed=seed)
+    inspector = station.systems.get("inspector")
+    if inspector is not None:
+        inspector.SetPlanner(planner)  # names the moves as they start (display only)
+    simulator = make_simulator(station, q_start, seed=seed, realtime_rate=realtime_rate)
     context = simulator.get_mutable_context()
     sequencer.SetPlanner(sequencer.GetMyMutableContextFromRoot(context), planner, q_start)
     q = station.scenario.sequencer
@@ -188,7 +192,8 @@ def run_sequence(station, planner: SequencePlanner, q_start, time_limit: Optiona
     state_port = sequencer.GetOutputPort("sequence_state")
     sequencer_context = sequencer.GetMyContextFromRoot(context)
     timed_out = False
-    with meshcat_recording(station.meshcat, record_html, frames_per_second=30.0):
+    decorate = inspector.decorate_replay if inspector is not None else None
+    with meshcat_recording(station.meshcat, record_html, frames_per_second=30.0, decorate=decorate):
         wall = time.perf_counter()
         while state_port.Eval(sequencer_context)[0] < 0.5:
             if context.get_time() >= time_limit:

@@ -119,10 +119,14 @@ def plan_motion(station, motion: str, duration: Optional[float] = None, speed: f
     raise ValueError(f"motion {motion!r}: expected one of {', '.join(MOTIONS)}")
 
 
-def make_simulator(station, q_initial, seed: Optional[int] = None) -> Simulator:
-    """A Simulator at rest at q_initial (flat card), noise seeded from the scenario (or `seed`)."""
+def make_simulator(station, q_initial, seed: Optional[int] = None, realtime_rate: float = 0.0) -> Simulator:
+    """A Simulator at rest at q_initial (flat card), noise seeded from the scenario (or `seed`). `realtime_rate`
+    > 0 paces it (1.0: real time, so a person can watch it in Meshcat); 0 runs as fast as it can."""
     from pydrake.common import RandomGenerator
+    if not (np.isfinite(realtime_rate) and realtime_rate >= 0):
+        raise ValueError(f"--realtime-rate {realtime_rate!r}: expected a finite number >= 0 (0: unpaced)")
     simulator = Simulator(station.diagram)
+    simulator.set_target_realtime_rate(realtime_rate)
     context = simulator.get_mutable_context()
     station.diagram.SetRandomContext(context, RandomGenerator(station.scenario.seed if seed is None else seed))
     plant_context = station.plant.GetMyMutableContextFromRoot(context)
@@ -138,19 +142,28 @@ def make_simulator(station, q_initial, seed: Optional[int] = None) -> Simulator:
 
 
 def run_plan(station, plan: MotionPlan, progress: bool = False, record_html: Optional[str] = None,
-             simulator: Optional[Simulator] = None) -> Dict:
-    """Simulates a MotionPlan and returns the run summary (see summarize)."""
-    simulator = simulator or make_simulator(station, plan.q_initial)
+             simulator: Optional[Simulator] = None, realtime_rate: float = 0.0) -> Dict:
+    """Simulates a MotionPlan and returns the run summary (see summarize). `realtime_rate`: see make_simulator
+    (used when `simulator` is not given)."""
+    inspector = station.systems.get("inspector")
+    if inspector is not None:
+        # Before the simulator's initialization, which starts the inspector's drawing.
+        q_end = plan.q_initial if plan.trajectory is None else plan.trajectory.value(plan.trajectory.end_time())
+        inspector.SetScriptedMove(plan.name, np.asarray(q_end).ravel()[:7])
+    simulator = simulator or make_simulator(station, plan.q_initial, realtime_rate=realtime_rate)
     context = simulator.get_mutable_context()
     moves = station.systems["move_source"]
     if plan.trajectory is not None:
         moves.SetTrajectory(moves.GetMyMutableContextFromRoot(context), plan.trajectory)
     from .visualization import meshcat_recording
-    with meshcat_recording(station.meshcat, record_html):
+    decorate = inspector.decorate_replay if inspector is not None else None
+    with meshcat_recording(station.meshcat, record_html, decorate=decorate):
         wall_start = time.perf_counter()
         advance(simulator, context.get_time() + plan.duration, station, progress=progress, label=plan.name)
         wall = time.perf_counter() - wall_start
-    return summarize(station, context, plan.duration, wall)
+    summary = summarize(station, context, plan.duration, wall)
+    summary["target_realtime_rate"] = float(simulator.get_target_realtime_rate())
+    return summary
 
 
 def advance(simulator: Simulator, t_final: float, station=None, progress: bool = False, label: str = "simulate",

@@ -30,8 +30,10 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain, Saturation
 
 from .card import CardModel, X_GripCard, add_card, card_mass
+from .inspection import TrialInspector
 from .monitors import ContactMonitor, DamageMonitor
 from .motion import JointMoveSource
+from .reader import StripeSpec
 from .robot import WAM_HOME, add_wam_and_hand
 from .scenario import Scenario
 from .sensing import add_torque_sensing
@@ -72,13 +74,16 @@ class Station:
 
 def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initial=None,
                   detector=None, detector_signal: Optional[str] = None, with_reader_oracle: bool = True,
-                  with_sequencer: bool = False, contact_visualization: bool = False,
-                  with_contact_monitor: bool = True) -> Station:
+                  with_sequencer: bool = False, contact_visualization: bool = True,
+                  with_contact_monitor: bool = True, inspection: bool = True, view: str = "reader") -> Station:
     """The paper's setup as a Diagram. `detector`: an optional detector.BackgroundModel; when given, a
     ConstraintDetector watches `detector_signal` ("measured" or "residual"; default: the signal the model was
     calibrated on) and stops moves it finds constrained. `with_contact_monitor=False` leaves out the contact
     statistics (and their port and log), which only observers read: the experiment runner does, since the
-    monitor's Python loop over the contact surfaces costs about an eighth of a step (scripts/bench_trial.py)."""
+    monitor's Python loop over the contact surfaces costs about an eighth of a step (scripts/bench_trial.py).
+    With a `meshcat`, the contact forces (ContactVisualizer, `contact_visualization`) and an
+    inspection.TrialInspector (`inspection`, framed on the reader from `view`: "reader" or "slot") are drawn
+    too; both only publish, so the physics is that of the same station without them."""
     builder = DiagramBuilder()
 
     # Plant and scene graph: 2 ms (the WAM's 500 Hz), SAP, hydroelastic with point-contact fallback.
@@ -181,6 +186,19 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         if contact_visualization:
             ContactVisualizer.AddToBuilder(builder, plant, meshcat,
                                            ContactVisualizerParams(newtons_per_meter=200.0, prefix="contact"))
+        if inspection:
+            inspector = builder.AddNamedSystem("inspector", TrialInspector(
+                meshcat, plant, card, scenario, workcell.X_WR, workcell.X_WH,
+                StripeSpec(message=scenario.card.track_data), view=view))
+            builder.Connect(plant.get_body_poses_output_port(), inspector.GetInputPort("body_poses"))
+            builder.Connect(moves.GetOutputPort("move_status"), inspector.GetInputPort("move_status"))
+            if detector is not None:
+                builder.Connect(det.GetOutputPort("constrained"), inspector.GetInputPort("constrained"))
+            if with_reader_oracle:
+                builder.Connect(oracle.GetOutputPort("status"), inspector.GetInputPort("reader_status"))
+            if with_sequencer:
+                builder.Connect(sequencer.GetOutputPort("move_command"), inspector.GetInputPort("move_command"))
+            systems["inspector"] = inspector
 
     # Exported ports, then build.
     if not with_sequencer:

@@ -16,9 +16,10 @@ def start_meshcat(port=None) -> Meshcat:
 
 
 @contextlib.contextmanager
-def meshcat_recording(meshcat, html_path, frames_per_second: float = 50.0):
+def meshcat_recording(meshcat, html_path, frames_per_second: float = 50.0, decorate=None):
     """Records what Meshcat shows inside the `with` block and writes it as a self-contained HTML replay to
-    html_path (nothing happens when either is None)."""
+    html_path (nothing happens when either is None). `decorate(page) -> page`, when given, edits the page
+    before it is written (e.g. inspection.TrialInspector.decorate_replay, called after the block has run)."""
     if meshcat is None or not html_path:
         yield
         return
@@ -28,7 +29,8 @@ def meshcat_recording(meshcat, html_path, frames_per_second: float = 50.0):
     finally:
         meshcat.StopRecording()
         meshcat.PublishRecording()
-        Path(html_path).write_text(meshcat.StaticHtml())
+        page = meshcat.StaticHtml()
+        Path(html_path).write_text(decorate(page) if decorate is not None else page)
 
 
 def write_diagram(diagram, out: str, max_depth: int = 1) -> str:
