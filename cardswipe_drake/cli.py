@@ -15,9 +15,41 @@ def _scenario_args(p: argparse.ArgumentParser) -> None:
 
 
 def _visual_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat (localhost)")
+    _live_args(p)
     p.add_argument("--record", metavar="F.html", help="write a self-contained Meshcat HTML replay")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+
+
+def _live_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--meshcat", action="store_true",
+                   help="show the run live in Meshcat (localhost); serves until Enter or Ctrl-C")
+    p.add_argument("--realtime-rate", type=float, default=1.0, metavar="RATE",
+                   help="with --meshcat: simulated s per wall s (default 1.0: real time; 0: as fast as possible)")
+    p.add_argument("--view", default="reader", choices=["reader", "slot"],
+                   help="the camera: beside the reader, or down along the slot (default reader)")
+
+
+def _realtime_rate(args) -> float:
+    """The pacing of a run: --realtime-rate when a person watches (--meshcat), else as fast as possible."""
+    rate = args.realtime_rate
+    if not (np.isfinite(rate) and rate >= 0):
+        raise _UsageError(f"--realtime-rate {rate!r}: expected a finite number >= 0 (0: unpaced)")
+    return rate if args.meshcat else 0.0
+
+
+class _UsageError(ValueError):
+    """A bad option value: exit 2 with the message."""
+
+
+def _keep_serving(args, meshcat) -> None:
+    """With --meshcat, the run's last scene stays up until Enter (or Ctrl-C, or stdin closed)."""
+    if not (getattr(args, "meshcat", False) and meshcat is not None):
+        return
+    print(f"Meshcat: {meshcat.web_url()}  (press Enter or Ctrl-C to end)", file=sys.stderr)
+    try:
+        input()
+    except EOFError:
+        pass
 
 
 def _load(args):
@@ -52,13 +84,16 @@ def cmd_simulate(args) -> int:
     from .simulation import plan_motion, run_plan, scenario_for_motion
     from .station import build_station
     scenario = scenario_for_motion(_load(args), args.motion)
-    station = build_station(scenario, meshcat=_meshcat(args), detector=_load_detector(args.detector))
+    rate = _realtime_rate(args)
+    meshcat = _meshcat(args)
+    station = build_station(scenario, meshcat=meshcat, detector=_load_detector(args.detector), view=args.view)
     plan = plan_motion(station, args.motion, duration=args.duration)
-    summary = run_plan(station, plan, progress=not args.json, record_html=args.record)
+    summary = run_plan(station, plan, progress=not args.json, record_html=args.record, realtime_rate=rate)
     summary["motion"] = args.motion
     if args.record:
         summary["record"] = str(Path(args.record).resolve())
     _print(summary, args.json)
+    _keep_serving(args, meshcat)
     return 0
 
 
@@ -74,8 +109,10 @@ def cmd_swipe(args) -> int:
     except ValueError as e:
         print(f"cardswipe swipe: {e}", file=sys.stderr)
         return 2
-    station = build_station(_load(args), meshcat=_meshcat(args), detector=detector)
-    summary = swipe(station, request, progress=not args.json, record_html=args.record)
+    rate = _realtime_rate(args)
+    meshcat = _meshcat(args)
+    station = build_station(_load(args), meshcat=meshcat, detector=detector, view=args.view)
+    summary = swipe(station, request, progress=not args.json, record_html=args.record, realtime_rate=rate)
     if args.record:
         summary["record"] = str(Path(args.record).resolve())
     if args.json:
@@ -84,6 +121,7 @@ def cmd_swipe(args) -> int:
         _print({k: summary[k] for k in ("read", "message", "reason", "pass_speed_m_s", "constrained", "damaged",
                                         "max_bend_deg", "peak_contact_force_n", "sim_time_s", "realtime_factor")},
                False)
+    _keep_serving(args, meshcat)
     return 0
 
 
@@ -185,6 +223,7 @@ def _run_experiments(args, conditions) -> int:
     from .scenario import scenario_to_yaml
     scenario = _load(args)
     out_dir = Path(args.out)
+    meshcat = _watch_trials(args)
     options = {}
     if any(c.detector for c in conditions):
         options["detector_model"] = _experiment_detector(args, scenario, out_dir)
@@ -204,7 +243,25 @@ def _run_experiments(args, conditions) -> int:
                   f"[{low:.2f}, {high:.2f}] | {row['paper_success_rate']:.2f} | {row['damaged']} | "
                   f"{row['bound_hits']} | {row['wall_time_s']:.0f} |")
         print(f"report: {out_dir / 'report.md'}")
+    _keep_serving(args, meshcat)
     return 0
+
+
+def _watch_trials(args):
+    """--meshcat: every trial shown live in one Meshcat, in this process (one worker), paced."""
+    if not args.meshcat:
+        return None
+    from .trials import watch_live
+    from .visualization import start_meshcat
+    rate = _realtime_rate(args)
+    if args.workers not in (None, 1):
+        print(f"cardswipe: --meshcat shows the trials one after another: --workers {args.workers} becomes 1",
+              file=sys.stderr)
+    args.workers = 1
+    meshcat = start_meshcat()
+    print(f"Meshcat: {meshcat.web_url()}  (the trials run at {rate:g}x real time)", file=sys.stderr)
+    watch_live(meshcat, rate, args.view)
+    return meshcat
 
 
 def cmd_experiment(args) -> int:
@@ -228,6 +285,7 @@ def _experiment_args(p):
     p.add_argument("--detector", metavar="model.npz", help="background model (default: calibrate into --out)")
     p.add_argument("--calibration-samples", type=int, default=37790)
     p.add_argument("--record-every", type=int, metavar="N", help="save a Meshcat replay of every N-th trial")
+    _live_args(p)
     p.add_argument("--json", action="store_true")
 
 
@@ -249,7 +307,7 @@ def cmd_diagram(args) -> int:
 
 def cmd_view(args) -> int:
     from .visualization import view_with_sliders
-    view_with_sliders(_load(args))
+    view_with_sliders(_load(args), view=args.view)
     return 0
 
 
@@ -321,6 +379,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = verbs.add_parser("view", help="pose the arm by hand with JointSliders in Meshcat (Ctrl-C ends)")
     _scenario_args(p)
+    p.add_argument("--view", default="reader", choices=["reader", "slot"],
+                   help="the camera: beside the reader, or down along the slot (default reader)")
     p.set_defaults(run=cmd_view)
     return parser
 
@@ -332,7 +392,7 @@ def main(argv=None) -> int:
     from .scenario import ScenarioError
     try:
         return args.run(args)
-    except (ScenarioError, BackgroundModelFileError, ExperimentError) as e:
+    except (ScenarioError, BackgroundModelFileError, ExperimentError, _UsageError) as e:
         print(f"cardswipe: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

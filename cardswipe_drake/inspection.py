@@ -72,6 +72,20 @@ MARKER_RADIUS = 2.5e-3
 TRIAD_LENGTH, TRIAD_RADIUS = 0.02, 0.6e-3
 
 
+# Meshcats whose recording is on (visualization.meshcat_recording tells): colours are animated through the
+# recording itself, since Meshcat's "color" property is not an animatable track (three.js binds the track to
+# the path's group, which has no colour); the mesh's "material.color" is.
+_RECORDING: set = set()
+
+
+def recording_started(meshcat: Meshcat) -> None:
+    _RECORDING.add(id(meshcat))
+
+
+def recording_stopped(meshcat: Meshcat) -> None:
+    _RECORDING.discard(id(meshcat))
+
+
 def view_pose(X_WR: RigidTransform, view: str = "reader"):
     """(camera position, target) in the world for a preset view of the reader at X_WR."""
     if view not in VIEWS:
@@ -133,9 +147,11 @@ class TrialInspector(LeafSystem):
 
     Input ports (all read-only; unconnected optional ports turn their overlay off):
       body_poses (abstract vector<RigidTransform>): the plant's body poses.
-      move_status (4): JointMoveSource's [move_id, progress, done, stopped]; a new move_id is a move boundary.
-      move_command (10, optional): the sequencer's [move_id, duration, stoppable, q (7)]: the destination.
+      move_command (10, optional): the sequencer's [move_id, duration, stoppable, q (7)]: a new move_id is a
+        move boundary, q its destination.
       constrained (1, optional): the detector's latch (cleared at each new move).
+      detection_time (1, optional): the detector's first_detection_time of its current latch (NaN: clear);
+        a new value is a firing, also one that latches again right after a new move cleared the latch.
       reader_status (abstract reader.ReaderStatus, optional): the reader's attempts; a new one is a verdict.
     Python-side settings (display only, never state): SetAnchors, SetPlanner, SetTrialInfo, SetScriptedMove.
     Everything it notes is in `timeline` (move boundaries), `firings` and `verdicts` after a run.
@@ -156,9 +172,9 @@ class TrialInspector(LeafSystem):
         self._max_bend = np.radians(scenario.damage.max_bend_deg)
         self._with_buttons = with_buttons
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self._status = self.DeclareVectorInputPort("move_status", 4)
         self._command = self.DeclareVectorInputPort("move_command", 10)
         self._constrained = self.DeclareVectorInputPort("constrained", 1)
+        self._detection_time = self.DeclareVectorInputPort("detection_time", 1)
         self._reader = self.DeclareAbstractInputPort("reader_status", AbstractValue.Make(
             ReaderStatus(read=False, message=None, attempts=(), last_reason=None, in_pass=False, speed=0.0)))
         self.DeclareInitializationPublishEvent(self._Initialize)
@@ -211,9 +227,10 @@ class TrialInspector(LeafSystem):
         self._firings: List[dict] = []
         self._verdicts: List[dict] = []
         self._move_id = None
-        self._latched = False
+        self._fired_at = float("nan")
         self._n_attempts = 0
         self._visible: Dict[str, bool] = {}
+        self._colours: Dict[str, List[float]] = {}
         self._opened = False
 
     # --- drawing ---------------------------------------------------------------------------------
@@ -269,6 +286,17 @@ class TrialInspector(LeafSystem):
             m.SetObject(f"{path}/{axis}", Cylinder(TRIAD_RADIUS, TRIAD_LENGTH), colour)
             m.SetTransform(f"{path}/{axis}", RigidTransform(R, R @ [0.0, 0.0, TRIAD_LENGTH / 2]))
 
+    def _set_colour(self, path: str, colour: Rgba, t: float) -> None:
+        """The colour of the object at `path`: live when it changes, and keyed in a recording at every call."""
+        rgba = _rgba_list(colour)
+        last = self._colours.get(path)
+        if last is None or max(abs(a - b) for a, b in zip(last, rgba)) > 0.01:
+            self._meshcat.SetProperty(path, "color", rgba)
+            self._colours[path] = rgba
+        if id(self._meshcat) in _RECORDING:
+            recording = self._meshcat.get_mutable_recording()
+            recording.SetProperty(recording.frame(t), f"{path}/<object>", "material.color", rgba[:3])
+
     def _set_visible(self, path: str, visible: bool, t: Optional[float]) -> None:
         self._visible[path] = visible
         self._meshcat.SetProperty(path, "visible", visible, t)
@@ -286,16 +314,19 @@ class TrialInspector(LeafSystem):
         if self._with_buttons:
             poll_view_buttons(m, self._X_WR, self._clicks)
         poses = self._poses.Eval(context)
-        status = self._status.Eval(context)
         if self._command.HasValue(context):
+            # A move begins when the sequencer commands it (the move source starts it on its next 2 ms step, and
+            # the detector's latch clears there): the sequencer decides on the same 20 ms grid as this publishes.
             command = self._command.Eval(context)
-            if status[0] != self._move_id and command[0] == status[0] and status[0] > 0:
-                self._move_id = status[0]
-                self._new_move(t, int(status[0]), command[3:], None)
+            if command[0] > 0 and command[0] != self._move_id:
+                self._move_id = command[0]
+                self._new_move(t, int(command[0]), command[3:], None)
         latched = self._constrained.HasValue(context) and self._constrained.Eval(context)[0] > 0.5
-        if latched and not self._latched:
-            self._detector_fired(t, poses)
-        self._latched = latched
+        if self._detection_time.HasValue(context):
+            fired_at = float(self._detection_time.Eval(context)[0])
+            if np.isfinite(fired_at) and fired_at != self._fired_at:
+                self._detector_fired(fired_at, t, poses)
+            self._fired_at = fired_at
         if self._reader.HasValue(context):
             attempts = self._reader.Eval(context).attempts
             if len(attempts) > self._n_attempts:
@@ -307,7 +338,7 @@ class TrialInspector(LeafSystem):
             m.SetTransform(path, X_WB @ X_B_skin, t)
             colour = DETECTOR_RED if latched else bend_colour(
                 _rotation_angle(R_top.T @ X_WB.rotation().matrix()), self._max_bend)
-            m.SetProperty(path, "color", _rgba_list(colour), t)
+            self._set_colour(path, colour, t)
         for path, index, X_B_track in self._tracks:
             m.SetTransform(path, poses[index] @ X_B_track, t)
         # Visibility tracks of a recording are keyed every frame: a key only at changes would be missing for the
@@ -339,9 +370,11 @@ class TrialInspector(LeafSystem):
         seg = self._edge_segment
         return poses[seg.body_index] @ (-np.array(seg.p_CBo))
 
-    def _detector_fired(self, t: float, poses) -> None:
+    def _detector_fired(self, fired_at: float, t: float, poses) -> None:
+        """The detector latched at `fired_at`; the marker goes where the card's bottom edge is now (t, at most
+        one publish period later)."""
         p_W = self._edge_point(poses)
-        self._firings.append(dict(t=float(t), move=self._timeline[-1]["label"] if self._timeline else None,
+        self._firings.append(dict(t=float(fired_at), move=self._timeline[-1]["label"] if self._timeline else None,
                                   edge_W=[float(v) for v in p_W]))
         self._meshcat.SetTransform(f"{INSPECT_PREFIX}/detector/marker", RigidTransform(p_W), t)
         self._set_visible(f"{INSPECT_PREFIX}/detector/marker", True, t)
@@ -356,7 +389,7 @@ class TrialInspector(LeafSystem):
         """The head window and a label object named by the verdict (read, or the failure's reason)."""
         m = self._meshcat
         colour = HEAD_IDLE if label is None else READ_GREEN if label == "read" else FAILED_RED
-        m.SetProperty(f"{INSPECT_PREFIX}/head_window", "color", _rgba_list(colour), t)
+        self._set_colour(f"{INSPECT_PREFIX}/head_window", colour, t)
         name = "none" if label is None else _safe_name(label)
         path = f"{INSPECT_PREFIX}/reader_verdict/{name}"
         if path not in self._visible:
@@ -393,6 +426,10 @@ _LABEL_HTML = """
 <script>
 (() => {
   const data = __DATA__;
+  // The animation's own clock (the Animations panel's "time" is updated only while it plays).
+  const now = () => (viewer.animator && viewer.animator.actions.length) ? viewer.animator.actions[0].time : 0;
+  const seek = (t) => { viewer.animator.pause(); viewer.animator.seek(t); viewer.animator.display_progress(t); };
+  window.cardswipe = {data, seek, now};
   const esc = (s) => String(s).replace(/[&<>"]/g, (c) => ({"&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;"}[c]));
   const info = Object.entries(data.trial).map(([k, v]) => `${k} ${v}`).join(" · ");
   document.getElementById("cardswipe-title").innerHTML = esc(info || "cardswipe replay");
@@ -401,7 +438,7 @@ _LABEL_HTML = """
     const li = document.createElement("li");
     const a = document.createElement("a");
     a.href = "#"; a.textContent = `${m.t.toFixed(2)} s  ${m.label}`;
-    a.onclick = (e) => { e.preventDefault(); viewer.animator.pause && viewer.animator.pause(); viewer.animator.seek(m.t); };
+    a.onclick = (e) => { e.preventDefault(); seek(m.t); };
     li.appendChild(a); list.appendChild(li);
   });
   const setView = (name) => {
@@ -414,7 +451,7 @@ _LABEL_HTML = """
   document.getElementById("cardswipe-view-slot").onclick = () => setView("slot");
   const last = (items, t) => items.filter((x) => x.t <= t + 1e-6).pop();
   const tick = () => {
-    const t = viewer.animator ? viewer.animator.time : 0;
+    const t = now();
     const move = last(data.timeline, t), verdict = last(data.verdicts, t), fired = last(data.firings, t);
     const parts = [`t ${t.toFixed(2)} s`, move ? move.label : "start"];
     if (fired && (!move || fired.t >= move.t)) parts.push("DETECTOR FIRED");

@@ -191,9 +191,9 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
                 meshcat, plant, card, scenario, workcell.X_WR, workcell.X_WH,
                 StripeSpec(message=scenario.card.track_data), view=view))
             builder.Connect(plant.get_body_poses_output_port(), inspector.GetInputPort("body_poses"))
-            builder.Connect(moves.GetOutputPort("move_status"), inspector.GetInputPort("move_status"))
             if detector is not None:
                 builder.Connect(det.GetOutputPort("constrained"), inspector.GetInputPort("constrained"))
+                builder.Connect(det.GetOutputPort("first_detection_time"), inspector.GetInputPort("detection_time"))
             if with_reader_oracle:
                 builder.Connect(oracle.GetOutputPort("status"), inspector.GetInputPort("reader_status"))
             if with_sequencer:

@@ -6,6 +6,10 @@ trial from rest at the experiment's start configuration, with the condition's k-
 
 options: {"detector_model": path of a BackgroundModel .npz (required for conditions with the detector),
           "contact_monitor": False (default) or True: the station's contact statistics, which no trial reads}.
+
+`watch_live(meshcat, realtime_rate)` makes the runners this process builds afterwards show every trial in that
+Meshcat, paced (`cardswipe experiment --meshcat`). Watching is not part of a run's identity (it changes no
+record), so it is a setting of the process, not one of the stored options.
 """
 
 from typing import Dict, Optional, Tuple
@@ -17,6 +21,14 @@ from .records import TrialRecord
 from .scenario import Scenario, validate
 
 
+_LIVE = {"meshcat": None, "realtime_rate": 0.0, "view": "reader"}
+
+
+def watch_live(meshcat, realtime_rate: float = 1.0, view: str = "reader") -> None:
+    """Show the trials of runners built from now on in `meshcat` (None: stop), at `realtime_rate` (0: unpaced)."""
+    _LIVE.update(meshcat=meshcat, realtime_rate=float(realtime_rate), view=view)
+
+
 class PhysicsTrialRunner:
     """Runs trials of any condition; see experiments.TrialRunner for the contract."""
 
@@ -26,6 +38,7 @@ class PhysicsTrialRunner:
         self._detector_path = detector_model
         self._detector = None
         self._stations: Dict[Tuple[bool, str, bool], object] = {}
+        self._live = dict(_LIVE)
 
     def _station(self, detector_on: bool, direction: str, record: bool):
         key = (detector_on, direction, record)
@@ -34,13 +47,15 @@ class PhysicsTrialRunner:
             from .sequencer import start_configuration
             from .station import build_station
             detector = self._background_model() if detector_on else None
-            meshcat = None
-            if record:
+            meshcat = self._live["meshcat"]
+            if record and meshcat is None:
                 from .visualization import start_meshcat
                 meshcat = start_meshcat()
             station = build_station(self._scenario, meshcat=meshcat, detector=detector, with_sequencer=True,
-                                    with_contact_monitor=self._contact_monitor)
+                                    with_contact_monitor=self._contact_monitor, view=self._live["view"])
             anchors = compute_anchors(station, direction)
+            if "inspector" in station.systems:
+                station.systems["inspector"].SetAnchors(anchors.points_R)
             self._stations[key] = (station, anchors, {})
         return self._stations[key]
 
@@ -65,7 +80,10 @@ class PhysicsTrialRunner:
                                   rng_seed=seed, max_attempts=q.max_moves,
                                   consecutive_next_failures=q.consecutive_next_failures, models=models,
                                   n_candidates=q.candidates)
-        run = run_sequence(station, planner, q_start, record_html=record_html, seed=seed)
+        if "inspector" in station.systems:
+            station.systems["inspector"].SetTrialInfo(condition=condition.key, trial=trial_index, seed=seed)
+        run = run_sequence(station, planner, q_start, record_html=record_html, seed=seed,
+                           realtime_rate=self._live["realtime_rate"] if self._live["meshcat"] is not None else 0.0)
         return TrialRecord.from_sequence_result(
             condition.key, trial_index, seed, run["result"], max_bend_deg=run["max_bend_deg"],
             sim_time_s=run["sim_time_s"], wall_time_s=run["wall_time_s"],

@@ -5,9 +5,12 @@ import shutil
 import subprocess
 import time
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
+
+from .inspection import add_view_buttons, frame_camera, poll_view_buttons, recording_started, recording_stopped
 
 
 def start_meshcat(port=None) -> Meshcat:
@@ -24,9 +27,11 @@ def meshcat_recording(meshcat, html_path, frames_per_second: float = 50.0, decor
         yield
         return
     meshcat.StartRecording(frames_per_second=frames_per_second)
+    recording_started(meshcat)
     try:
         yield
     finally:
+        recording_stopped(meshcat)
         meshcat.StopRecording()
         meshcat.PublishRecording()
         page = meshcat.StaticHtml()
@@ -49,9 +54,12 @@ def write_diagram(diagram, out: str, max_depth: int = 1) -> str:
     return str(out_path)
 
 
-def view_with_sliders(scenario, poll_period: float = 0.05) -> None:
+def view_with_sliders(scenario, poll_period: float = 0.05, view: str = "reader", meshcat=None,
+                      max_polls: Optional[int] = None) -> Meshcat:
     """The scene in Meshcat with JointSliders for the WAM, printing the card's bottom-edge midpoint in the
-    reader frame as the arm is posed (the paper's experimenter backdrove the arm to place the card)."""
+    reader frame as the arm is posed (the paper's experimenter backdrove the arm to place the card). Framed
+    like a replay (inspection.VIEWS; the Reader view / Slot view buttons switch). Runs until Ctrl-C, or for
+    `max_polls` polls (a test's bound); returns the Meshcat."""
     from pydrake.multibody.meshcat import JointSliders
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
@@ -62,7 +70,7 @@ def view_with_sliders(scenario, poll_period: float = 0.05) -> None:
     from .robot import WAM_HOME, add_wam_and_hand
     from .workcell import add_workcell
 
-    meshcat = start_meshcat()
+    meshcat = start_meshcat() if meshcat is None else meshcat
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
     robot = add_wam_and_hand(plant, Parser(plant))
@@ -77,10 +85,15 @@ def view_with_sliders(scenario, poll_period: float = 0.05) -> None:
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
     edge = plant.GetBodyByName("card_top", card.instance).body_frame()
+    frame_camera(meshcat, workcell.X_WR, view)
+    clicks = add_view_buttons(meshcat)
     print(f"Meshcat: {meshcat.web_url()}  (Ctrl-C to stop)")
     last_printed = None
+    polls = 0
     try:
-        while True:
+        while max_polls is None or polls < max_polls:
+            polls += 1
+            poll_view_buttons(meshcat, workcell.X_WR, clicks)
             q = sliders.get_output_port().Eval(sliders.GetMyContextFromRoot(context))
             plant.SetPositions(plant_context, q)
             diagram.ForcedPublish(context)
@@ -92,3 +105,4 @@ def view_with_sliders(scenario, poll_period: float = 0.05) -> None:
             time.sleep(poll_period)
     except KeyboardInterrupt:
         pass
+    return meshcat

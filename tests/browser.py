@@ -29,6 +29,7 @@ Usage from a test::
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import pathlib
@@ -220,6 +221,16 @@ class MeshcatBrowser:
         try:
             page.evaluate(_TWO_ANIMATION_FRAMES_JS)
             page.screenshot(path=str(png_path))
+        finally:
+            page.close()
+
+    @contextlib.contextmanager
+    def open_replay(self, html_path: str | os.PathLike, timeout_s: float = 30):
+        """The loaded replay's playwright page (every command applied), to query `viewer` in; closed after."""
+        page, _, errors = self._open_replay(html_path, timeout_s)
+        try:
+            page.evaluate(_TWO_ANIMATION_FRAMES_JS)
+            yield page
         finally:
             page.close()
 
