@@ -12,7 +12,7 @@ A robotics researcher who opens a replay wants to see *why* a trial went the way
   (the track centre's allowed offset times the largest readable stripe gap) drawn at the head. The reader is
   drawn translucent so the gap can be seen into. Contact forces come from Drake's ContactVisualizer
   (station.build_station adds it with every Meshcat).
-- **What the method sees**: when the detector fires, a red marker at the card's bottom edge and the card's
+- **What the method sees**: when the detector fires, a magenta marker (a pin out of the slot) at the card's bottom edge and the card's
   skin turned red until the next move (the detector's latch clears there too); the reader's verdict when a
   pass ends (the head window green for a read, red otherwise, and a label object named by the reason); the
   current move's destination as a small frame and the anchors' regions as translucent boxes.
@@ -58,6 +58,7 @@ READER_VISUALS = tuple(f"/drake/visual/card_reader/reader_body/card_reader/{name
                        for name in ("base", "wall_minus", "wall_plus"))
 
 DETECTOR_RED = Rgba(0.90, 0.05, 0.05, 1.0)
+MARKER_MAGENTA = Rgba(1.0, 0.0, 0.85, 1.0)  # not the red of the card it marks
 READ_GREEN = Rgba(0.10, 0.80, 0.20, 0.8)
 FAILED_RED = Rgba(0.90, 0.10, 0.10, 0.8)
 HEAD_IDLE = Rgba(1.00, 0.75, 0.10, 0.45)
@@ -68,7 +69,8 @@ _BEND_FLAT = np.array([0.25, 0.45, 0.95])
 _BEND_LIMIT = np.array([1.00, 0.70, 0.05])
 _BEND_BEYOND = np.array([0.35, 0.05, 0.40])
 _SKIN = 0.05e-3  # m: overlay thickness, and its standoff from the card's face
-MARKER_RADIUS = 2.5e-3
+MARKER_RADIUS = 3.5e-3
+PIN_LENGTH = 0.035  # m: the marker's pin, out of the slot along z_R, so a marker deep in the gap shows
 TRIAD_LENGTH, TRIAD_RADIUS = 0.02, 0.6e-3
 
 
@@ -264,7 +266,9 @@ class TrialInspector(LeafSystem):
         window = Box(3.0e-3, r.max_stripe_gap, 2 * r.head_window)
         m.SetObject(f"{INSPECT_PREFIX}/head_window", window, HEAD_IDLE)
         m.SetTransform(f"{INSPECT_PREFIX}/head_window", self._X_WH @ RigidTransform([0.0, r.max_stripe_gap / 2, 0.0]))
-        m.SetObject(f"{INSPECT_PREFIX}/detector/marker", Sphere(MARKER_RADIUS), DETECTOR_RED)
+        m.SetObject(f"{INSPECT_PREFIX}/detector/marker/edge", Sphere(MARKER_RADIUS), MARKER_MAGENTA)
+        m.SetObject(f"{INSPECT_PREFIX}/detector/marker/pin", Cylinder(0.4e-3, PIN_LENGTH), MARKER_MAGENTA)
+        m.SetTransform(f"{INSPECT_PREFIX}/detector/marker/pin", RigidTransform([0.0, 0.0, PIN_LENGTH / 2]))
         self._add_triad(f"{INSPECT_PREFIX}/destination")
         for phase, points in self._anchor_points_R.items():
             low, high = points.min(axis=0), points.max(axis=0)
@@ -273,8 +277,9 @@ class TrialInspector(LeafSystem):
             m.SetObject(path, Box(*size), PHASE_COLOURS.get(phase, Rgba(0.5, 0.5, 0.5, 0.2)))
             m.SetTransform(path, self._X_WR @ RigidTransform((low + high) / 2))
         m.SetObject(f"{INSPECT_PREFIX}/reader_verdict/none", Box(4e-3, 4e-3, 4e-3), HEAD_IDLE)
+        # On the reader's top face beside the gap, on the head's side, over the head.
         m.SetTransform(f"{INSPECT_PREFIX}/reader_verdict", self._X_WR @ RigidTransform(
-            [0.0, -(r.body_width / 2 + 6e-3), r.depth]))
+            [0.0, r.head_wall * (r.gap / 2 + 4e-3), r.depth + 2e-3]))
         for path in (f"{INSPECT_PREFIX}/detector/marker", f"{INSPECT_PREFIX}/destination"):
             self._set_visible(path, False, None)
 
@@ -376,7 +381,8 @@ class TrialInspector(LeafSystem):
         p_W = self._edge_point(poses)
         self._firings.append(dict(t=float(fired_at), move=self._timeline[-1]["label"] if self._timeline else None,
                                   edge_W=[float(v) for v in p_W]))
-        self._meshcat.SetTransform(f"{INSPECT_PREFIX}/detector/marker", RigidTransform(p_W), t)
+        # Oriented like R, so the pin stands out of the slot (z_R).
+        self._meshcat.SetTransform(f"{INSPECT_PREFIX}/detector/marker", RigidTransform(self._X_WR.rotation(), p_W), t)
         self._set_visible(f"{INSPECT_PREFIX}/detector/marker", True, t)
 
     def _verdict(self, t: float, attempt) -> None:
