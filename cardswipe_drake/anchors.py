@@ -225,7 +225,7 @@ def show_anchors(scenario, direction: str = "down", meshcat=None, record_html: O
     if not (hold >= 0 and travel > 0):
         raise AnchorError(f"hold = {hold!r}, travel = {travel!r}: expected hold >= 0 s and travel > 0 s")
     meshcat = start_meshcat() if meshcat is None else meshcat
-    station = build_station(scenario, meshcat=meshcat)
+    station = build_station(scenario, meshcat=meshcat, inspection=False)  # its own markers and camera
     anchors = compute_anchors(station, direction, geometry)
     for phase, points in anchor_points_in_world(anchors, station).items():
         for i, p_W in enumerate(points):

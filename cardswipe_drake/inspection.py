@@ -78,6 +78,7 @@ TRIAD_LENGTH, TRIAD_RADIUS = 0.02, 0.6e-3
 # recording itself, since Meshcat's "color" property is not an animatable track (three.js binds the track to
 # the path's group, which has no colour); the mesh's "material.color" is.
 _RECORDING: set = set()
+_FRAMED: Dict[int, str] = {}  # id(meshcat) -> the view its camera was last framed on by an inspector
 
 
 def recording_started(meshcat: Meshcat) -> None:
@@ -192,6 +193,7 @@ class TrialInspector(LeafSystem):
         self._trial_info: Dict[str, object] = {}
         self._scripted = None
         self._clicks: Dict[str, int] = {}
+        self._initialized = False
         self._reset_memory()
 
     # --- settings (display only) ---------------------------------------------------------------
@@ -239,8 +241,12 @@ class TrialInspector(LeafSystem):
     def _Initialize(self, context):
         m = self._meshcat
         self._reset_memory()
+        self._initialized = True
         m.Delete(INSPECT_PREFIX)
-        frame_camera(m, self._X_WR, self._view)
+        if _FRAMED.get(id(m)) != self._view:
+            # Once per Meshcat and view: a person watching trial after trial keeps the camera they moved.
+            frame_camera(m, self._X_WR, self._view)
+            _FRAMED[id(m)] = self._view
         if self._with_buttons:
             self._clicks = add_view_buttons(m)
         c = self._scenario.card
@@ -307,6 +313,8 @@ class TrialInspector(LeafSystem):
         self._meshcat.SetProperty(path, "visible", visible, t)
 
     def _Publish(self, context):
+        if not self._initialized:  # a ForcedPublish without the simulator's initialization
+            self._Initialize(context)
         m = self._meshcat
         t = context.get_time()
         if not self._opened:
@@ -346,10 +354,11 @@ class TrialInspector(LeafSystem):
             self._set_colour(path, colour, t)
         for path, index, X_B_track in self._tracks:
             m.SetTransform(path, poses[index] @ X_B_track, t)
-        # Visibility tracks of a recording are keyed every frame: a key only at changes would be missing for the
-        # frames before the recording's first change.
-        for path, visible in self._visible.items():
-            m.SetProperty(path, "visible", visible, t)
+        if id(m) in _RECORDING:
+            # Visibility tracks of a recording are keyed every frame: a key only at changes would be missing for
+            # the frames before the recording's first change (live, each change was sent when it happened).
+            for path, visible in self._visible.items():
+                m.SetProperty(path, "visible", visible, t)
 
     def _new_move(self, t: float, move_id: Optional[int], q_destination, name: Optional[str]) -> None:
         entry = dict(t=float(t), move_id=move_id)

@@ -90,6 +90,9 @@ def test_the_replay_opens_on_the_reader_with_its_label_and_the_trial_it_shows(re
             png = tmp_path / f"replay_{'no_card' if hidden else 'card'}.png"
             page.screenshot(path=str(png))
             shots.append(_card_blue_pixels(png))
+        page.click("#cardswipe-view-slot")
+        x, y, z = page.evaluate("() => viewer.controls.target.toArray()")
+        assert np.allclose([x, -z, y], X_WR @ VIEWS["slot"][1], atol=1e-6), "the page's Slot view button"
     assert {"/drake/contact/hydroelastic", "/inspect/card_bend/bottom", "/inspect/stripe_track/bottom",
             "/inspect/head_window", "/inspect/detector/marker", "/inspect/reader_verdict/read",
             "/inspect/destination", "/inspect/anchor_regions/slide"} <= paths
