@@ -14,8 +14,9 @@ A robotics researcher who opens a replay wants to see *why* a trial went the way
   (station.build_station adds it with every Meshcat).
 - **What the method sees**: when the detector fires, a magenta marker (a pin out of the slot) at the card's bottom edge and the card's
   skin turned red until the next move (the detector's latch clears there too); the reader's verdict when a
-  pass ends (the head window green for a read, red otherwise, and a label object named by the reason); the
-  current move's destination as a small frame and the anchors' regions as translucent boxes.
+  pass ends (the head window green for a read, red otherwise, and a text label with the reason, an object named
+  by it); the current move (a text label) and its destination as a small frame, and the anchors' regions as
+  translucent boxes. Meshcat draws no text, so labels are textured quads (text_label_mesh).
 - **A trial you can scrub**: every move boundary is noted (time, phase, return or attempt), and a replay
   written by visualization.meshcat_recording(decorate=inspector.decorate_replay) carries a label over the
   scene with the trial (condition, index, outcome, moves), the current move as the animation plays (also the
@@ -27,12 +28,15 @@ Stations get one only when they have a Meshcat (build_station), so trials that n
 before.
 """
 
+import hashlib
 import json
+import tempfile
+from pathlib import Path
 from typing import Dict, List, Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Box, Cylinder, Meshcat, Rgba, Sphere
+from pydrake.geometry import Box, Cylinder, Mesh, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
@@ -87,6 +91,44 @@ def recording_started(meshcat: Meshcat) -> None:
 
 def recording_stopped(meshcat: Meshcat) -> None:
     _RECORDING.discard(id(meshcat))
+
+
+# A label's frame L in R: the text along -z_R (left to right seen from the reader view's -y_R side), its top
+# up the slot (x_R, world up), facing -y_R.
+_R_RL = RotationMatrix(np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]))
+_LABEL_DIR: Dict[str, str] = {}  # "dir" -> this process's folder of label meshes (OBJ, MTL, PNG)
+LABEL_HEIGHT = 0.006  # m: a label's height in the scene (its width follows the text)
+
+
+def text_label_mesh(text: str, background: Rgba) -> Mesh:
+    """A flat textured quad showing `text` (white on `background`), for Meshcat, which draws no text itself.
+
+    The quad lies in its frame's x-z plane facing -y, the text along +x and its top toward +z; the files live
+    in a temporary folder for the process (Meshcat reads them when the object is set, and replays embed them)."""
+    folder = _LABEL_DIR.get("dir")
+    if folder is None:
+        folder = _LABEL_DIR["dir"] = tempfile.mkdtemp(prefix="cardswipe-labels-")
+    rgb = (background.r(), background.g(), background.b())
+    stem = "label_" + hashlib.sha1(f"{text}|{rgb}".encode()).hexdigest()[:16]
+    obj = Path(folder) / f"{stem}.obj"
+    if not obj.exists():
+        # matplotlib only here: a run without labels does not pay for its import.
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        width_px = 256
+        while width_px < 19 * len(text) + 24 and width_px < 2048:
+            width_px *= 2  # power-of-two textures: headless WebGL renders other sizes black
+        figure = Figure(figsize=(width_px / 100, 0.64), dpi=100, facecolor=rgb)
+        FigureCanvasAgg(figure)
+        figure.text(0.5, 0.5, text, ha="center", va="center", fontsize=22, color="white", family="monospace",
+                    weight="bold")
+        figure.savefig(Path(folder) / f"{stem}.png", facecolor=rgb, format="png", pil_kwargs={})
+        w, h = LABEL_HEIGHT * width_px / 64, LABEL_HEIGHT
+        (Path(folder) / f"{stem}.mtl").write_text(f"newmtl label\nKd 1 1 1\nmap_Kd {stem}.png\n")
+        obj.write_text(f"mtllib {stem}.mtl\n"
+                       f"v {-w / 2} 0 {-h / 2}\nv {w / 2} 0 {-h / 2}\nv {w / 2} 0 {h / 2}\nv {-w / 2} 0 {h / 2}\n"
+                       "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 -1 0\nusemtl label\nf 1/1/1 2/2/1 3/3/1 4/4/1\n")
+    return Mesh(str(obj))
 
 
 def view_pose(X_WR: RigidTransform, view: str = "reader"):
@@ -282,10 +324,10 @@ class TrialInspector(LeafSystem):
             path = f"{INSPECT_PREFIX}/anchor_regions/{phase}"
             m.SetObject(path, Box(*size), PHASE_COLOURS.get(phase, Rgba(0.5, 0.5, 0.5, 0.2)))
             m.SetTransform(path, self._X_WR @ RigidTransform((low + high) / 2))
-        m.SetObject(f"{INSPECT_PREFIX}/reader_verdict/none", Box(4e-3, 4e-3, 4e-3), HEAD_IDLE)
-        # On the reader's top face beside the gap, on the head's side, over the head.
-        m.SetTransform(f"{INSPECT_PREFIX}/reader_verdict", self._X_WR @ RigidTransform(
-            [0.0, r.head_wall * (r.gap / 2 + 4e-3), r.depth + 2e-3]))
+        # Text labels just beyond the reader's top end, facing the reader view: the verdict, and above it the move.
+        for name, height in (("reader_verdict", 1.4 * LABEL_HEIGHT), ("move_label", 2.8 * LABEL_HEIGHT)):
+            m.SetTransform(f"{INSPECT_PREFIX}/{name}", self._X_WR @ RigidTransform(
+                _R_RL, [r.body_length / 2 + height, -r.body_width / 2, r.depth]))
         for path in (f"{INSPECT_PREFIX}/detector/marker", f"{INSPECT_PREFIX}/destination"):
             self._set_visible(path, False, None)
 
@@ -371,6 +413,7 @@ class TrialInspector(LeafSystem):
         else:
             entry.update(label=name or f"move {move_id}")
         self._timeline.append(entry)
+        self._show_label("move_label", f"move_{len(self._timeline) - 1}", entry["label"], Rgba(0.15, 0.2, 0.35, 1), t)
         # A new move clears the detector's marker (its latch clears too); a new attempt clears the last verdict.
         self._set_visible(f"{INSPECT_PREFIX}/detector/marker", False, t)
         if move is None or not move.is_return:
@@ -405,12 +448,19 @@ class TrialInspector(LeafSystem):
         m = self._meshcat
         colour = HEAD_IDLE if label is None else READ_GREEN if label == "read" else FAILED_RED
         self._set_colour(f"{INSPECT_PREFIX}/head_window", colour, t)
-        name = "none" if label is None else _safe_name(label)
-        path = f"{INSPECT_PREFIX}/reader_verdict/{name}"
+        text = "reader: no verdict yet" if label is None else f"reader: {label}"
+        self._show_label("reader_verdict", "none" if label is None else _safe_name(label), text,
+                         Rgba(0.45, 0.35, 0.05, 1.0) if label is None else colour, t)
+
+    def _show_label(self, group: str, name: str, text: str, background: Rgba, t: float) -> None:
+        """Shows the text label `name` of `group` (creating it the first time) and hides the group's others."""
+        path = f"{INSPECT_PREFIX}/{group}/{name}"
         if path not in self._visible:
-            m.SetObject(path, Box(4e-3, 4e-3, 4e-3), colour)
-        for other in [p for p in self._visible if p.startswith(f"{INSPECT_PREFIX}/reader_verdict/")]:
-            self._set_visible(other, other == path, t)
+            self._meshcat.SetObject(path, text_label_mesh(text, Rgba(background.r(), background.g(),
+                                                                     background.b(), 1.0)), Rgba(1, 1, 1, 1))
+        for other in [p for p in self._visible if p.startswith(f"{INSPECT_PREFIX}/{group}/")]:
+            if other != path and self._visible[other]:
+                self._set_visible(other, False, t)
         self._set_visible(path, True, t)
 
     # --- the replay's label ----------------------------------------------------------------------

@@ -95,7 +95,7 @@ def test_the_replay_opens_on_the_reader_with_its_label_and_the_trial_it_shows(re
         assert np.allclose([x, -z, y], X_WR @ VIEWS["slot"][1], atol=1e-6), "the page's Slot view button"
     assert {"/drake/contact/hydroelastic", "/inspect/card_bend/bottom", "/inspect/stripe_track/bottom",
             "/inspect/head_window", "/inspect/detector/marker", "/inspect/reader_verdict/read",
-            "/inspect/destination", "/inspect/anchor_regions/slide"} <= paths
+            "/inspect/destination", "/inspect/anchor_regions/slide", "/inspect/move_label/move_0"} <= paths
     with_card, without_card = shots
     # Threshold: from the reader view the card's back face covers about 9% of the 640 x 400 central region
     # (measured: ~22800 pixels), the rest of the scene next to none of its blue (measured: ~200, the shading of
