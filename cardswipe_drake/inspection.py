@@ -458,6 +458,10 @@ class TrialInspector(LeafSystem):
         if path not in self._visible:
             self._meshcat.SetObject(path, text_label_mesh(text, Rgba(background.r(), background.g(),
                                                                      background.b(), 1.0)), Rgba(1, 1, 1, 1))
+            if id(self._meshcat) in _RECORDING:
+                # A replay holds every object from its start: hidden until now (a visibility track holds its
+                # first key's value before it, so the key at frame 0 is needed).
+                self._meshcat.get_mutable_recording().SetProperty(0, path, "visible", False)
         for other in [p for p in self._visible if p.startswith(f"{INSPECT_PREFIX}/{group}/")]:
             if other != path and self._visible[other]:
                 self._set_visible(other, False, t)

@@ -131,6 +131,9 @@ def test_a_detector_stop_shows_the_marker_and_a_red_card_until_the_next_move(rep
         assert _node(page, "/inspect/detector/marker", "o.visible")
         assert np.allclose(_colour(page, "/inspect/card_bend/bottom"), red, atol=0.02), "the card turns red"
         assert "DETECTOR FIRED" in page.inner_text("#cardswipe-now")
+        move = next(i for i, m in enumerate(data["timeline"]) if m["label"] == data["firings"][0]["move"])
+        assert _node(page, f"/inspect/move_label/move_{move}", "o.visible"), "the label names the move played"
+        assert not _node(page, f"/inspect/move_label/move_{len(starts) - 1}", "o.visible"), "not a later one"
         # A move after a firing in which the detector did not fire again: marker gone, card no longer red.
         fired_moves = {f["move"] for f in data["firings"]}
         fired_in = [m["label"] in fired_moves for m in data["timeline"]]
