@@ -325,7 +325,8 @@ class TrialInspector(LeafSystem):
             m.SetObject(path, Box(*size), PHASE_COLOURS.get(phase, Rgba(0.5, 0.5, 0.5, 0.2)))
             m.SetTransform(path, self._X_WR @ RigidTransform((low + high) / 2))
         # Text labels just beyond the reader's top end, facing the reader view: the verdict, and above it the move.
-        for name, height in (("reader_verdict", 1.4 * LABEL_HEIGHT), ("move_label", 2.8 * LABEL_HEIGHT)):
+        for name, height in (("reader_verdict", 1.4 * LABEL_HEIGHT), ("move_label", 2.8 * LABEL_HEIGHT),
+                             ("detector_label", 4.2 * LABEL_HEIGHT)):
             m.SetTransform(f"{INSPECT_PREFIX}/{name}", self._X_WR @ RigidTransform(
                 _R_RL, [r.body_length / 2 + height, -r.body_width / 2, r.depth]))
         for path in (f"{INSPECT_PREFIX}/detector/marker", f"{INSPECT_PREFIX}/destination"):
@@ -416,6 +417,8 @@ class TrialInspector(LeafSystem):
         self._show_label("move_label", f"move_{len(self._timeline) - 1}", entry["label"], Rgba(0.15, 0.2, 0.35, 1), t)
         # A new move clears the detector's marker (its latch clears too); a new attempt clears the last verdict.
         self._set_visible(f"{INSPECT_PREFIX}/detector/marker", False, t)
+        for path in [p for p in self._visible if p.startswith(f"{INSPECT_PREFIX}/detector_label/")]:
+            self._set_visible(path, False, t)
         if move is None or not move.is_return:
             self._show_verdict(None, t)
         self._plant.SetPositions(self._scratch, self._wam, np.asarray(q_destination, dtype=float))
@@ -436,6 +439,8 @@ class TrialInspector(LeafSystem):
         # Oriented like R, so the pin stands out of the slot (z_R).
         self._meshcat.SetTransform(f"{INSPECT_PREFIX}/detector/marker", RigidTransform(self._X_WR.rotation(), p_W), t)
         self._set_visible(f"{INSPECT_PREFIX}/detector/marker", True, t)
+        self._show_label("detector_label", f"fired_{len(self._firings)}", f"detector fired at {fired_at:.3f} s",
+                         DETECTOR_RED, t)
 
     def _verdict(self, t: float, attempt) -> None:
         label = "read" if attempt.read else str(attempt.reason)

@@ -133,6 +133,7 @@ def test_a_detector_stop_shows_the_marker_and_a_red_card_until_the_next_move(rep
         assert "DETECTOR FIRED" in page.inner_text("#cardswipe-now")
         move = next(i for i, m in enumerate(data["timeline"]) if m["label"] == data["firings"][0]["move"])
         assert _node(page, f"/inspect/move_label/move_{move}", "o.visible"), "the label names the move played"
+        assert _node(page, "/inspect/detector_label/fired_1", "o.visible")
         assert not _node(page, f"/inspect/move_label/move_{len(starts) - 1}", "o.visible"), "not a later one"
         # A move after a firing in which the detector did not fire again: marker gone, card no longer red.
         fired_moves = {f["move"] for f in data["firings"]}
@@ -140,6 +141,8 @@ def test_a_detector_stop_shows_the_marker_and_a_red_card_until_the_next_move(rep
         quiet = next(i for i in range(1, len(starts)) if fired_in[i - 1] and not fired_in[i])
         _seek(page, starts[quiet] + 0.07)
         assert not _node(page, "/inspect/detector/marker", "o.visible"), "the next move clears the marker"
+        assert not any(_node(page, f"/inspect/detector_label/fired_{i + 1}", "o.visible")
+                       for i in range(len(data["firings"])))
         assert not np.allclose(_colour(page, "/inspect/card_bend/bottom"), red, atol=0.02)
         paths = set(page.evaluate(_COLLECT_PATHS))
         reasons = {v["verdict"] for v in data["verdicts"]}
