@@ -51,7 +51,7 @@ INSPECTION_PERIOD = 0.02  # s: 50 Hz is smooth to a person and costs a trial alm
 # and the reader fit. "slot": above the slot's top end looking down along it, a little off-axis (Meshcat's
 # camera keeps world z up, and x_R is world up) and on the side away from the hand.
 VIEWS = {
-    "reader": (np.array([0.03, -0.10, 0.085]), np.array([0.0, 0.0, 0.012])),
+    "reader": (np.array([0.042, -0.10, 0.085]), np.array([0.012, 0.0, 0.012])),
     "slot": (np.array([0.10, -0.008, 0.014]), np.array([0.0, 0.0, 0.010])),
 }
 VIEW_BUTTONS = {"Reader view": "reader", "Slot view": "slot"}
