@@ -9,14 +9,15 @@ A robotics researcher who opens a replay wants to see *why* a trial went the way
 - **What the physics sees** (`TrialInspector`, a publish-only LeafSystem): a skin on the card's back face per
   segment, coloured by how far that segment is turned from the gripped top (blue flat, amber at
   damage.max_bend_deg, dark purple beyond); the stripe's track 2 drawn on the stripe face; the head's window
-  (the track centre's allowed offset times the largest readable stripe gap) drawn at the head. The reader is
-  drawn translucent so the gap can be seen into. Contact forces come from Drake's ContactVisualizer
-  (station.build_station adds it with every Meshcat).
-- **What the method sees**: when the detector fires, a magenta marker (a pin out of the slot) at the card's bottom edge and the card's
-  skin turned red until the next move (the detector's latch clears there too); the reader's verdict when a
-  pass ends (the head window green for a read, red otherwise, and a text label with the reason, an object named
-  by it); the current move (a text label) and its destination as a small frame, and the anchors' regions as
-  translucent boxes. Meshcat draws no text, so labels are textured quads (text_label_mesh).
+  drawn at the head (a box: the track centre's allowed offset up and down, by the largest stripe gap read).
+  The reader is drawn translucent so the gap can be seen into. Contact forces come from Drake's
+  ContactVisualizer (station.build_station adds it with every Meshcat).
+- **What the method sees**: when the detector fires, a magenta marker (a pin out of the slot) at the card's
+  bottom edge, a label with the firing time, and the card's skin red until the next move (the detector's
+  latch clears there too); the reader's verdict when a pass ends (the head window green for a read, red
+  otherwise, and a text label with the reason, an object named by it); the current move (a text label) and
+  its destination as a small frame, and the anchors' regions as translucent boxes. Meshcat draws no text, so
+  labels are textured quads (text_label_mesh).
 - **A trial you can scrub**: every move boundary is noted (time, phase, return or attempt), and a replay
   written by visualization.meshcat_recording(decorate=inspector.decorate_replay) carries a label over the
   scene with the trial (condition, index, outcome, moves), the current move as the animation plays (also the
@@ -28,8 +29,10 @@ Stations get one only when they have a Meshcat (build_station), so trials that n
 before.
 """
 
+import atexit
 import hashlib
 import json
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Dict, List, Optional
@@ -108,6 +111,7 @@ def text_label_mesh(text: str, background: Rgba) -> Mesh:
     folder = _LABEL_DIR.get("dir")
     if folder is None:
         folder = _LABEL_DIR["dir"] = tempfile.mkdtemp(prefix="cardswipe-labels-")
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)  # Meshcat has read them by then
     rgb = (background.r(), background.g(), background.b())
     stem = "label_" + hashlib.sha1(f"{text}|{rgb}".encode()).hexdigest()[:16]
     obj = Path(folder) / f"{stem}.obj"
@@ -117,12 +121,12 @@ def text_label_mesh(text: str, background: Rgba) -> Mesh:
         from matplotlib.figure import Figure
         width_px = 256
         while width_px < 19 * len(text) + 24 and width_px < 2048:
-            width_px *= 2  # power-of-two textures: headless WebGL renders other sizes black
+            width_px *= 2  # power-of-two textures (a 400 x 100 one rendered black in headless chromium)
         figure = Figure(figsize=(width_px / 100, 0.64), dpi=100, facecolor=rgb)
         FigureCanvasAgg(figure)
         figure.text(0.5, 0.5, text, ha="center", va="center", fontsize=22, color="white", family="monospace",
                     weight="bold")
-        figure.savefig(Path(folder) / f"{stem}.png", facecolor=rgb, format="png", pil_kwargs={})
+        figure.savefig(Path(folder) / f"{stem}.png", facecolor=rgb, format="png")
         w, h = LABEL_HEIGHT * width_px / 64, LABEL_HEIGHT
         (Path(folder) / f"{stem}.mtl").write_text(f"newmtl label\nKd 1 1 1\nmap_Kd {stem}.png\n")
         obj.write_text(f"mtllib {stem}.mtl\n"
@@ -531,7 +535,9 @@ _LABEL_HTML = """
     if (fired && (!move || fired.t >= move.t)) parts.push("DETECTOR FIRED");
     if (verdict && (!move || verdict.t >= move.t - 1e-6)) parts.push(`reader: ${verdict.verdict}`);
     document.getElementById("cardswipe-now").textContent = parts.join(" · ");
-    Array.from(list.children).forEach((li, i) => li.style.fontWeight = (move && data.timeline[i] === move) ? "bold" : "normal");
+    Array.from(list.children).forEach((li, i) => {
+      li.style.fontWeight = (move && data.timeline[i] === move) ? "bold" : "normal";
+    });
     document.title = `${info ? info + " | " : ""}${parts.join(" · ")}`;
   };
   setInterval(tick, 100);
@@ -547,8 +553,3 @@ def add_replay_label(page: str, summary: dict) -> str:
     block = _LABEL_HTML.replace("__DATA__", data)
     head, sep, tail = page.rpartition("</body>")
     return head + block + sep + tail if sep else page + block
-
-
-def replay_title(summary: dict) -> str:
-    """The trial part of the replay's title, as the page builds it (for tests and scripts)."""
-    return " · ".join(f"{k} {v}" for k, v in summary["trial"].items())
