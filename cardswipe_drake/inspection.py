@@ -484,6 +484,9 @@ class TrialInspector(LeafSystem):
         if result is not None:
             info.update(outcome="success" if result.success else result.reason, moves=result.n_moves,
                         detector_firings=result.detector_firings)
+        elif self._scripted is not None:  # a scripted run: its name and what the reader said last
+            info.update(run=self._scripted[0], reader=self._verdicts[-1]["verdict"] if self._verdicts else "none",
+                        detector_firings=len(self._firings))
         return dict(trial=info, timeline=self.timeline, firings=self.firings, verdicts=self.verdicts,
                     views={v: [three_js_position(p) for p in view_pose(self._X_WR, v)] for v in VIEWS})
 

@@ -50,10 +50,14 @@ def test_a_bad_realtime_rate_is_a_usage_error_naming_the_option():
 def test_experiment_with_meshcat_runs_its_trials_in_one_watched_process(tmp_path):
     # stdin closed: the run must not wait for an Enter nobody can press.
     done = _cli(["experiment", "--exp", "1", "--condition", "neither", "--trials", "1", "--workers", "2",
-                 "--meshcat", "--realtime-rate", "4", "--out", str(tmp_path / "run"), "--json"])
+                 "--meshcat", "--realtime-rate", "4", "--record-every", "1", "--out", str(tmp_path / "run"),
+                 "--json"])
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["exp1/neither"]["trials"] == 1
     assert "--workers 2 becomes 1" in done.stderr and "http://localhost:" in done.stderr
+    # The trial's replay, recorded from the watched Meshcat, names the trial, its outcome and its moves.
+    page = (tmp_path / "run" / "replays" / "exp1_neither_trial0000.html").read_text()
+    assert '"condition": "exp1/neither", "trial": 0' in page and '"outcome": ' in page and '"moves": 1' in page
 
 
 def test_view_opens_framed_on_the_reader(tmp_path):
