@@ -261,6 +261,12 @@ class TrialInspector(LeafSystem):
 
     # --- what a run noted ------------------------------------------------------------------------
     @property
+    def segment_colours(self) -> Dict[str, List[float]]:
+        """The card segments' bend colours as last drawn, segment name -> [r, g, b, a]."""
+        prefix = f"{INSPECT_PREFIX}/card_bend/"
+        return {p[len(prefix):]: c for p, c in self._colours.items() if p.startswith(prefix)}
+
+    @property
     def timeline(self) -> List[dict]:
         return list(self._timeline)
 

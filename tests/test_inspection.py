@@ -9,6 +9,8 @@ import pytest
 from cardswipe_drake import experiments, trials
 from cardswipe_drake.inspection import VIEWS, bend_colour, view_pose
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
+from cardswipe_drake.simulation import make_simulator, plan_motion, run_plan
+from cardswipe_drake.station import build_station
 from cardswipe_drake.trials import make_runner
 from cardswipe_drake.visualization import start_meshcat
 from cardswipe_drake.workcell import reader_pose
@@ -80,3 +82,26 @@ def test_drawing_or_watching_a_trial_changes_none_of_its_record_and_watching_pac
     # Paced at half real time, the sequence cannot finish sooner than its simulated time / rate (a lower bound
     # only: a busy machine makes it slower, never faster). Unpaced, this trial takes about 0.35 s.
     assert watched.wall_time_s >= 0.9 * watched.sim_time_s / rate
+
+
+def test_pressing_the_card_into_a_wall_colours_its_segments_by_their_bend():
+    scenario = load_scenario()
+    station = build_station(scenario, meshcat=start_meshcat())
+    plan = plan_motion(station, "press-wall")
+    simulator = make_simulator(station, plan.q_initial)
+    summary = run_plan(station, plan, simulator=simulator)
+    plant, card = station.plant, station.card
+    q = {name: plant.GetJointByName(name, card.instance).get_angle(
+        station.plant_context(simulator.get_context())) for name in card.height_hinges}
+    h1, h2 = (q[name] for name in card.height_hinges)  # top -> strip1 -> bottom
+    limit = np.radians(scenario.damage.max_bend_deg)
+    colours = station.systems["inspector"].segment_colours
+    # The hinge angles (joint coordinates) against the colours drawn from the bodies' poses.
+    assert np.allclose(colours["top"], bend_colour(0.0, limit).rgba, atol=1e-6)
+    assert np.allclose(colours["strip1"], bend_colour(abs(h1), limit).rgba, atol=0.02)
+    assert np.allclose(colours["bottom"], bend_colour(abs(h1 + h2), limit).rgba, atol=0.02)
+    # Pressed 8 mm into the head's wall the card bends into an S (the slot holds the bottom strip square while
+    # the hand turns the top): the middle strip shows a visible share of the damage threshold (measured: 17 of
+    # 25 degrees), the bottom strip, turned back, much less.
+    assert summary["max_bend_deg"]["height"] > 0.3 * scenario.damage.max_bend_deg
+    assert abs(h1) > 0.3 * limit and abs(h1 + h2) < abs(h1)
