@@ -14,15 +14,18 @@ def _scenario_args(p: argparse.ArgumentParser) -> None:
                    help="override one scenario value, e.g. --set reader.gap=0.0015 (repeatable)")
 
 
-def _visual_args(p: argparse.ArgumentParser) -> None:
-    _live_args(p)
+def _visual_args(p: argparse.ArgumentParser, simulated: bool = True) -> None:
+    _live_args(p, simulated)
     p.add_argument("--record", metavar="F.html", help="write a self-contained Meshcat HTML replay")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
-def _live_args(p: argparse.ArgumentParser) -> None:
+def _live_args(p: argparse.ArgumentParser, simulated: bool = True) -> None:
+    """--meshcat, and for a verb that simulates (not `anchors`, which only poses the arm) its pacing and view."""
     p.add_argument("--meshcat", action="store_true",
                    help="show the run live in Meshcat (localhost); serves until Enter or Ctrl-C")
+    if not simulated:
+        return
     p.add_argument("--realtime-rate", type=float, default=1.0, metavar="RATE",
                    help="with --meshcat: simulated s per wall s (default 1.0: real time; 0: as fast as possible)")
     p.add_argument("--view", default="reader", choices=["reader", "slot"],
@@ -197,8 +200,7 @@ def cmd_anchors(args) -> int:
     points = anchors.to_dict()["points_R_mm"]
     _print({"direction": anchors.direction, **{f"{phase}_mm": points[phase] for phase in anchors.phases},
             **({"record": str(Path(args.record).resolve())} if args.record else {})}, args.json)
-    if args.meshcat:
-        input("Meshcat is showing the anchors; press Enter to end\n")
+    _keep_serving(args, meshcat)
     return 0
 
 
@@ -358,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = verbs.add_parser("anchors", help="the twelve anchor points of Fig. 5 (IK from the reader's pose)")
     _scenario_args(p)
     p.add_argument("--direction", default="down", choices=["down", "up"])
-    _visual_args(p)
+    _visual_args(p, simulated=False)
     p.set_defaults(run=cmd_anchors)
 
     p = verbs.add_parser("experiment", help="one of the paper's experiments (§VI): all or one condition")
