@@ -21,11 +21,46 @@ def _scenario_args(p: argparse.ArgumentParser) -> None:
                    help="override one scenario value, e.g. --set reader.gap=0.0015 (repeatable)")
 
 
-def _visual_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat (localhost)")
+def _visual_args(p: argparse.ArgumentParser, simulated: bool = True) -> None:
+    _live_args(p, simulated)
     p.add_argument("--record", metavar="F.html",
                    help="write a self-contained Meshcat HTML replay (its folder must exist; replaced if it exists)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+
+
+def _live_args(p: argparse.ArgumentParser, simulated: bool = True) -> None:
+    """--meshcat, and for a verb that simulates (not `anchors`, which only poses the arm) its pacing and view."""
+    p.add_argument("--meshcat", action="store_true",
+                   help="show the run live in Meshcat (localhost); serves until Enter or Ctrl-C")
+    if not simulated:
+        return
+    p.add_argument("--realtime-rate", type=float, default=1.0, metavar="RATE",
+                   help="with --meshcat: simulated s per wall s (default 1.0: real time; 0: as fast as possible)")
+    p.add_argument("--view", default="reader", choices=["reader", "slot"],
+                   help="the camera: beside the reader, or down along the slot (default reader)")
+
+
+def _realtime_rate(args) -> float:
+    """The pacing of a run: --realtime-rate when a person watches (--meshcat), else as fast as possible."""
+    rate = args.realtime_rate
+    if not (np.isfinite(rate) and rate >= 0):
+        raise _UsageError(f"--realtime-rate {rate!r}: expected a finite number >= 0 (0: unpaced)")
+    return rate if args.meshcat else 0.0
+
+
+class _UsageError(ValueError):
+    """A bad option value: exit 2 with the message."""
+
+
+def _keep_serving(args, meshcat) -> None:
+    """With --meshcat, the run's last scene stays up until Enter (or Ctrl-C, or stdin closed)."""
+    if not (getattr(args, "meshcat", False) and meshcat is not None):
+        return
+    print(f"Meshcat: {meshcat.web_url()}  (press Enter or Ctrl-C to end)", file=sys.stderr)
+    try:
+        input()
+    except EOFError:
+        pass
 
 
 def _load(args):
@@ -61,13 +96,16 @@ def cmd_simulate(args) -> int:
     from .station import build_station
     scenario = scenario_for_motion(_load(args), args.motion)
     _check_record(args)
-    station = build_station(scenario, meshcat=_meshcat(args), detector=_load_detector(args.detector))
+    rate = _realtime_rate(args)
+    meshcat = _meshcat(args)
+    station = build_station(scenario, meshcat=meshcat, detector=_load_detector(args.detector), view=args.view)
     plan = plan_motion(station, args.motion, duration=args.duration)
-    summary = run_plan(station, plan, progress=not args.json, record_html=args.record)
+    summary = run_plan(station, plan, progress=not args.json, record_html=args.record, realtime_rate=rate)
     summary["motion"] = args.motion
     if args.record:
         summary["record"] = str(Path(args.record).resolve())
     _print(summary, args.json)
+    _keep_serving(args, meshcat)
     return 0
 
 
@@ -80,8 +118,10 @@ def cmd_swipe(args) -> int:
                            tilt_deg=args.tilt_deg, start=args.start)
     scenario = _load(args)
     _check_record(args)
-    station = build_station(scenario, meshcat=_meshcat(args), detector=detector)
-    summary = swipe(station, request, progress=not args.json, record_html=args.record)
+    rate = _realtime_rate(args)
+    meshcat = _meshcat(args)
+    station = build_station(scenario, meshcat=meshcat, detector=detector, view=args.view)
+    summary = swipe(station, request, progress=not args.json, record_html=args.record, realtime_rate=rate)
     if args.record:
         summary["record"] = str(Path(args.record).resolve())
     if args.json:
@@ -92,6 +132,7 @@ def cmd_swipe(args) -> int:
         if detector is None:
             table["constrained"] = "no detector ran (--detector model.npz)"
         _print(table, False)
+    _keep_serving(args, meshcat)
     return 0
 
 
@@ -171,8 +212,7 @@ def cmd_anchors(args) -> int:
     points = anchors.to_dict()["points_R_mm"]
     _print({"direction": anchors.direction, **{f"{phase}_mm": points[phase] for phase in anchors.phases},
             **({"record": str(Path(args.record).resolve())} if args.record else {})}, args.json)
-    if args.meshcat:
-        input("Meshcat is showing the anchors; press Enter to end\n")
+    _keep_serving(args, meshcat)
     return 0
 
 
@@ -203,6 +243,7 @@ def _run_experiments(args, conditions) -> int:
     model_file = args.detector or (str(calibrated) if calibrated.exists() else None)
     # Before the first trial (and before a calibration): the folder, the store, the model file, the anchors' IK.
     check_experiment_inputs(scenario, conditions, out_dir, detector_model=model_file if needs_detector else None)
+    meshcat = _watch_trials(args)
     options = {}
     if needs_detector:
         # Relative to the run folder when inside it, so the folder can be moved or copied and resumed.
@@ -224,6 +265,7 @@ def _run_experiments(args, conditions) -> int:
                   f"[{low:.2f}, {high:.2f}] | {row['paper_success_rate']:.2f} | {row['damaged']} | "
                   f"{row['bound_hits']} | {row['errors']} | {row['wall_time_s']:.0f} |")
         print(f"report: {out_dir / 'report.md'}")
+    _keep_serving(args, meshcat)
     if errors:
         print(f"cardswipe: {errors} trial(s) raised an error (stored as failed; their reason in "
               f"{out_dir / 'trials.csv'} starts with 'error: '): exit status {EXIT_TRIAL_ERRORS}", file=sys.stderr)
@@ -238,6 +280,23 @@ def cmd_restore(args) -> int:
     print(f"restored {count} trials from {Path(args.run_dir) / 'trials.csv'} into {Path(args.out) / 'trials.sqlite'}; "
           f"continue with the run's command and --resume --out {args.out}")
     return 0
+
+
+def _watch_trials(args):
+    """--meshcat: every trial shown live in one Meshcat, in this process (one worker), paced."""
+    if not args.meshcat:
+        return None
+    from .trials import watch_live
+    from .visualization import start_meshcat
+    rate = _realtime_rate(args)
+    if args.workers not in (None, 1):
+        print(f"cardswipe: --meshcat shows the trials one after another: --workers {args.workers} becomes 1",
+              file=sys.stderr)
+    args.workers = 1
+    meshcat = start_meshcat()
+    print(f"Meshcat: {meshcat.web_url()}  (the trials run at {rate:g}x real time)", file=sys.stderr)
+    watch_live(meshcat, rate, args.view)
+    return meshcat
 
 
 def cmd_experiment(args) -> int:
@@ -264,6 +323,7 @@ def _experiment_args(p):
                    help="torque vectors of the calibration when there is no --detector (the paper: 37790)")
     p.add_argument("--record-every", type=int_in(1, 10 ** 6), metavar="N",
                    help="save a Meshcat replay of every N-th trial (default: none)")
+    _live_args(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
@@ -288,7 +348,7 @@ def cmd_diagram(args) -> int:
 
 def cmd_view(args) -> int:
     from .visualization import view_with_sliders
-    view_with_sliders(_load(args))
+    view_with_sliders(_load(args), view=args.view)
     return 0
 
 
@@ -389,7 +449,7 @@ def build_parser() -> argparse.ArgumentParser:
               _example("cardswipe anchors --direction down --record anchors.html"))
     _scenario_args(p)
     p.add_argument("--direction", default="down", choices=["down", "up"], help="top-down or bottom-up slides")
-    _visual_args(p)
+    _visual_args(p, simulated=False)
     p.set_defaults(run=cmd_anchors)
 
     p = _verb(verbs, "experiment", "one of the paper's experiments (§VI): all or one condition",
@@ -424,6 +484,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = _verb(verbs, "view", "pose the arm by hand with JointSliders in Meshcat (Ctrl-C ends)",
               _example("cardswipe view --set reader.yaw_deg=10"))
     _scenario_args(p)
+    p.add_argument("--view", default="reader", choices=["reader", "slot"],
+                   help="the camera: beside the reader, or down along the slot (default reader)")
     p.set_defaults(run=cmd_view)
 
     p = _verb(verbs, "scenario", "the effective scenario (`show`, as YAML) or every key (`keys`)",
@@ -472,7 +534,8 @@ def main(argv=None) -> int:
     from .visualization import DiagramOutputError
     try:
         return args.run(args)
-    except (ScenarioError, BackgroundModelFileError, ExperimentError, OutputPathError, DiagramOutputError) as e:
+    except (ScenarioError, BackgroundModelFileError, ExperimentError, OutputPathError, DiagramOutputError,
+            _UsageError) as e:
         print(f"cardswipe: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
