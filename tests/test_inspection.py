@@ -15,7 +15,7 @@ from cardswipe_drake.trials import make_runner
 from cardswipe_drake.visualization import start_meshcat
 from cardswipe_drake.workcell import reader_pose
 
-READ_TRIAL = (2, 4190735365)  # exp1/neither trial 2 of docs/results/trials.csv: one slide, read
+READ_TRIAL = (2, 4190735365)  # exp1/neither trial 2 of docs/results/narrow/trials.csv (one slide, read there; any trial serves here)
 
 
 def test_the_views_look_at_the_reader_one_of_them_along_the_slot():

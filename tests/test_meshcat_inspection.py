@@ -1,11 +1,14 @@
 """Replays of real experiment trials, opened in the real browser (Debian's chromium via playwright): framed on the
 reader, with what the physics and the method saw (issue 15).
 
-Two trials of the real station, recorded the way `experiment --record-every` records them:
-  * exp1/neither trial 2 (seed from docs/results/trials.csv): one slide that the reader reads;
+Two trials of the real station under the narrow anchor regions (scenarios/narrow-anchors.yaml, where a random
+slide reads often enough to pick one), recorded the way `experiment --record-every` records them:
+  * exp1/neither trial 2 (seed from docs/results/narrow/trials.csv): one slide that the reader reads;
   * exp1/detector trial 0 with a background model calibrated on 2000 samples: the detector stops its slides
     (such a small calibration fires readily, which is what this test needs; the trial's record says so).
 """
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +23,7 @@ from cardswipe_drake.trials import make_runner
 from cardswipe_drake.workcell import reader_pose
 
 READ_TRIAL = ("neither", 2, 4190735365)
+NARROW_ANCHORS = Path(__file__).resolve().parents[1] / "scenarios" / "narrow-anchors.yaml"
 
 _COLLECT_PATHS = """() => { const out = []; viewer.scene.traverse((o) => { if (!o.name) return; const p = [];
   for (let x = o; x && x !== viewer.scene; x = x.parent) p.unshift(x.name); out.push('/' + p.join('/')); });
@@ -43,7 +47,7 @@ def _seek(page, t):
 @pytest.fixture(scope="module")
 def replays(tmp_path_factory):
     folder = tmp_path_factory.mktemp("replays")
-    scenario = load_scenario()
+    scenario = load_scenario(NARROW_ANCHORS)
     model, _ = calibrate(scenario, samples=2000, progress=False)
     model_path = str(model.save(folder / "model.npz"))
     runner = make_runner(scenario_to_yaml(scenario), {"detector_model": model_path})
@@ -59,7 +63,7 @@ def replays(tmp_path_factory):
 
 def test_the_replay_opens_on_the_reader_with_its_label_and_the_trial_it_shows(replays, tmp_path):
     html, record = replays["neither"]
-    assert record.read, "precondition: this trial reads (docs/results/trials.csv)"
+    assert record.read, "precondition: this trial reads (docs/results/narrow/trials.csv)"
     X_WR = reader_pose(load_scenario().reader)
     with MeshcatBrowser() as browser, browser.open_replay(html) as page:
         x, y, z = page.evaluate("() => viewer.controls.target.toArray()")
