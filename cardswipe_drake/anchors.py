@@ -59,52 +59,24 @@ Why these numbers (the paper's text, §V; the narrow reading of sessions 1-2 is 
 from __future__ import annotations
 
 import dataclasses as dc
-import math
 from typing import Dict, Optional
 
 import numpy as np
-from pydrake.geometry import Rgba, Sphere
-from pydrake.math import RigidTransform
+from pydrake.geometry import Rgba
 
 from .poses import IkError, card_pose_in_world, solve_card_pose
 from .robot import WAM_HOME
-from .scenario import AnchorsConfig
+from .scenario import AnchorError, AnchorsConfig, check_geometry
 
 DIRECTIONS = ("down", "up")
 PHASES = ("start", "insert", "slide")
 PHASE_COLOURS = {"start": Rgba(0.15, 0.45, 0.95, 1.0), "insert": Rgba(0.95, 0.55, 0.1, 1.0),
                  "slide": Rgba(0.15, 0.75, 0.3, 1.0)}
-MARKER_RADIUS = 1.8e-3  # m: the insert corners are 3 mm apart across the gap; keep their markers apart
-MESHCAT_PREFIX = "anchors"
-
-
-class AnchorError(ValueError):
-    """Bad anchor input (direction, geometry); the message names the field."""
 
 
 # The geometry is the scenario's `anchors` section, so a scenario file or `--set anchors.insert_z_high=...` moves
-# the anchors of the sequencer, the calibration and `cardswipe anchors` alike.
+# the anchors of the sequencer, the calibration and `cardswipe anchors` alike. Its checks live with the scenario.
 AnchorGeometry = AnchorsConfig
-
-
-def check_geometry(g: AnchorGeometry) -> AnchorGeometry:
-    """Raises AnchorError naming the first field of `g` that is out of range; returns g."""
-    if not isinstance(g, AnchorGeometry):
-        raise AnchorError(f"geometry: expected a scenario.AnchorsConfig, got {type(g).__name__}")
-    for field in dc.fields(g):
-        value = getattr(g, field.name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise AnchorError(f"anchors.{field.name} = {value!r}: expected a finite number (m)")
-    for name in ("start_distance", "start_length", "start_width", "insert_half_width", "slide_half_width"):
-        if getattr(g, name) <= 0:
-            raise AnchorError(f"anchors.{name} = {getattr(g, name)!r}: expected > 0 m")
-    if g.end_offset < 0:
-        raise AnchorError(f"anchors.end_offset = {g.end_offset!r}: expected >= 0 m (beyond the end)")
-    for phase in ("insert", "slide"):
-        low, high = getattr(g, f"{phase}_z_low"), getattr(g, f"{phase}_z_high")
-        if low >= high:
-            raise AnchorError(f"anchors.{phase}_z_low = {low!r}: expected < {phase}_z_high = {high!r}")
-    return g
 
 
 @dc.dataclass
@@ -198,55 +170,3 @@ def card_edge_in_reader(station, q, plant_context=None) -> np.ndarray:
     edge = plant.GetBodyByName("card_top", station.card.instance).body_frame()
     p_W = edge.CalcPoseInWorld(context).translation()
     return station.workcell.X_WR.inverse() @ p_W
-
-
-def show_anchors(scenario, direction: str = "down", meshcat=None, record_html: Optional[str] = None,
-                 hold: float = 0.6, travel: float = 0.6, geometry: Optional[AnchorGeometry] = None) -> Anchors:
-    """Shows the anchors in Meshcat: a sphere per anchor at its card-edge point (blue start, orange insert,
-    green slide) and a recording of the robot posed at each anchor in turn (start, insert, slide, each in
-    corner order; `hold` s at each, `travel` s between). `meshcat` defaults to a new
-    visualization.start_meshcat() (localhost) that closes when this returns, so pass your own to watch live;
-    with `record_html` the replay is written there as one self-contained HTML file. Returns the anchors."""
-    from .station import build_station
-    from .visualization import start_meshcat
-
-    if not (hold >= 0 and travel > 0):
-        raise AnchorError(f"hold = {hold!r}, travel = {travel!r}: expected hold >= 0 s and travel > 0 s")
-    meshcat = start_meshcat() if meshcat is None else meshcat
-    station = build_station(scenario, meshcat=meshcat, inspection=False)  # its own markers and camera
-    anchors = compute_anchors(station, direction, geometry)
-    for phase, points in anchor_points_in_world(anchors, station).items():
-        for i, p_W in enumerate(points):
-            path = f"{MESHCAT_PREFIX}/{direction}/{phase}/{i}"
-            meshcat.SetObject(path, Sphere(MARKER_RADIUS), PHASE_COLOURS[phase])
-            meshcat.SetTransform(path, RigidTransform(p_W))
-
-    _look_at_reader(meshcat, station)
-
-    diagram, plant = station.diagram, station.plant
-    context = diagram.CreateDefaultContext()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    meshcat.StartRecording(frames_per_second=30.0)
-    t = 0.0
-    for phase in PHASES:
-        for q in anchors.phases[phase]:
-            plant.SetPositions(plant_context, station.wam, q)
-            for t_frame in (t, t + hold):
-                context.SetTime(t_frame)
-                diagram.ForcedPublish(context)
-            t += hold + travel
-    meshcat.StopRecording()
-    meshcat.PublishRecording()
-    if record_html:
-        with open(record_html, "w") as f:
-            f.write(meshcat.StaticHtml())
-    return anchors
-
-
-
-def _look_at_reader(meshcat, station):
-    """The camera beside the reader and out in front of it, so the arm (coming along z_R) hides no marker."""
-    X_WR = station.workcell.X_WR
-    target = X_WR @ np.array([0.0, 0.0, 0.05])
-    camera = X_WR @ np.array([0.05, 0.30, 0.22])
-    meshcat.SetCameraPose(camera, target)

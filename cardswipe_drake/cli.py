@@ -203,7 +203,7 @@ def _detection_event(model, args):
 
 
 def cmd_anchors(args) -> int:
-    from .anchors import show_anchors
+    from .anchors_view import show_anchors
     from .visualization import start_meshcat
     scenario = _load(args)
     _check_record(args)

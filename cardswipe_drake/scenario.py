@@ -10,6 +10,7 @@ and the allowed range instead of deep inside Drake.
 
 import dataclasses as dc
 import importlib.resources
+import math
 import re
 from pathlib import Path
 from typing import List, Optional
@@ -161,6 +162,31 @@ class AnchorsConfig:
     slide_half_width: float = 13.0e-3
     slide_z_low: float = -9.0e-3
     slide_z_high: float = 18.0e-3
+
+
+class AnchorError(ValueError):
+    """Bad anchor input (direction, geometry); the message names the field."""
+
+
+def check_geometry(g: "AnchorsConfig") -> "AnchorsConfig":
+    """Raises AnchorError naming the first field of `g` that is out of range; returns g."""
+    if not isinstance(g, AnchorsConfig):
+        raise AnchorError(f"geometry: expected a scenario.AnchorsConfig, got {type(g).__name__}")
+    for field in dc.fields(g):
+        value = getattr(g, field.name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise AnchorError(f"anchors.{field.name} = {value!r}: expected a finite number (m)")
+    for name in ("start_distance", "start_length", "start_width", "insert_half_width", "slide_half_width"):
+        if getattr(g, name) <= 0:
+            raise AnchorError(f"anchors.{name} = {getattr(g, name)!r}: expected > 0 m")
+    if g.end_offset < 0:
+        raise AnchorError(f"anchors.end_offset = {g.end_offset!r}: expected >= 0 m (beyond the end)")
+    for phase in ("insert", "slide"):
+        low, high = getattr(g, f"{phase}_z_low"), getattr(g, f"{phase}_z_high")
+        if low >= high:
+            raise AnchorError(f"anchors.{phase}_z_low = {low!r}: expected < {phase}_z_high = {high!r}")
+    return g
+
 
 
 @dc.dataclass
@@ -399,7 +425,6 @@ def validate(s: Scenario) -> None:
     _require(r.head_height < r.depth, "reader.head_height", f"below the top face (reader.depth = {r.depth} m)",
              r.head_height)
     _require(r.speed_min < r.speed_max, "reader.speed_min", f"< reader.speed_max = {r.speed_max}", r.speed_min)
-    from .anchors import AnchorError, check_geometry
     try:
         check_geometry(s.anchors)
     except AnchorError as e:

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from pydrake.math import RotationMatrix
 
-from cardswipe_drake.anchors import (DIRECTIONS, MESHCAT_PREFIX, PHASES, AnchorError, AnchorGeometry,
-                                     anchor_points_in_world, anchor_targets_in_reader, card_edge_in_reader,
-                                     compute_anchors, show_anchors)
+from cardswipe_drake.anchors import (DIRECTIONS, PHASES, AnchorError, AnchorGeometry, anchor_points_in_world,
+                                     anchor_targets_in_reader, card_edge_in_reader, compute_anchors)
+from cardswipe_drake.anchors_view import MESHCAT_PREFIX, show_anchors
 from cardswipe_drake.learner import sample_candidates
 from cardswipe_drake.poses import card_pose_in_world
 from cardswipe_drake.reader import StripeSpec
