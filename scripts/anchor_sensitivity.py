@@ -31,6 +31,7 @@ from pydrake.common.yaml import yaml_load  # noqa: E402
 
 from cardswipe_drake import experiments  # noqa: E402
 from cardswipe_drake.calibration import calibrate  # noqa: E402
+from cardswipe_drake.preflight import relative_to_folder  # noqa: E402
 from cardswipe_drake.records import TrialStore  # noqa: E402
 from cardswipe_drake.report import PAPER_RESULTS, wilson_interval  # noqa: E402
 from cardswipe_drake.scenario import AnchorsConfig, load_scenario, scenario_to_yaml  # noqa: E402
@@ -61,7 +62,7 @@ def cmd_run(args) -> int:
         summary = experiments.run_conditions(
             CONDITIONS, trials=args.trials, seed=scenario.seed, workers=args.workers, out_dir=out,
             resume=True, runner_factory="cardswipe_drake.trials:make_runner",
-            scenario_yaml=scenario_to_yaml(scenario), runner_options={"detector_model": str(model.resolve())})
+            scenario_yaml=scenario_to_yaml(scenario), runner_options={"detector_model": relative_to_folder(str(model), out)})
         for key, row in summary.items():
             print(f"f={f:.3f} {key}: {row['successes']}/{row['trials']} damaged {row['damaged']}")
     return 0
