@@ -252,6 +252,21 @@ def _move_from_row(row: sqlite3.Row) -> dict:
     }
 
 
+def trial_row(record: TrialRecord) -> tuple:
+    """The validated trials-table row of `record`, in TRIAL_COLUMNS order (for stores of other layouts)."""
+    return _trial_row(record)
+
+
+def move_rows(record: TrialRecord) -> list[tuple]:
+    """The validated moves-table rows of `record`, in MOVE_COLUMNS order."""
+    return _move_rows(record)
+
+
+def move_from_row(row: sqlite3.Row) -> dict:
+    """A move dict (the keys of MOVE_KEYS and final_q) from a moves-table row."""
+    return _move_from_row(row)
+
+
 class TrialStore:
     """SQLite store of trials, moves and run metadata; see the module docstring.
 

@@ -1,0 +1,170 @@
+"""The Ray engine of a sweep: one Ray task per (point, condition), records streamed back through an actor.
+
+Each unit is a task declaring one CPU and a memory reservation; Ray schedules them over the cluster's nodes
+(no scheduler of ours). The unit travels as plain data: the point's scenario as YAML text, the runner's
+"module:function" name and its options (a detector model as the bytes of its .npz, see sweep_runner.py), so no
+node reads the driver's disk. After each trial the task hands the record to a `RecordCollector` actor pinned to
+the driver's node and waits for the hand-over; the driver drains the actor and writes the store. When a worker
+dies, Ray retries its task (max_retries); the new attempt asks the actor which trials the dead one delivered,
+rebuilds the memory from them and continues after them, and the store drops any trial it already holds.
+
+Security. Ray's token authentication stays on (RAY_AUTH_MODE=token; anything else is refused), the dashboard is
+off unless asked for, and a local instance (no address) listens on 127.0.0.1 only. Ray has no bind-address
+setting: its gRPC servers bind to the node's IP, and `ray.init` replaces 127.0.0.1 by the machine's interface
+address unless Ray's single-machine mode is on (the mode it uses on macOS and Windows, switched by
+RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0). So a local instance turns that mode on, and the node IP, and with it
+every listener, is the loopback address (tests/test_sweep.py checks the listening sockets).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Optional, Sequence
+
+import ray
+import ray._private.ray_constants as ray_constants
+from ray._private.authentication.authentication_utils import is_token_auth_enabled
+from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+from cardswipe_drake.sweep import SweepDriver, SweepError, run_unit, unit_key
+
+LOOPBACK = "127.0.0.1"
+SINGLE_MACHINE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+AUTH_ENV = "RAY_AUTH_MODE"
+DEFAULT_TASK_MEMORY_GB = 2.0  # a trial process with its station peaks well under 1 GB; Ray schedules by this
+MAX_RETRIES = 3
+POLL_S = 0.25
+
+
+def _unit_id(key) -> str:
+    return f"{key[0]}|{key[1]}"
+
+
+@ray.remote(num_cpus=0)
+class RecordCollector:
+    """The hand-over point between tasks and the driver. It keeps a unit's records until the unit has finished,
+    so that a retried task can continue after the trials its dead attempt delivered."""
+
+    def __init__(self):
+        self._new: list = []
+        self._received: dict[str, list[str]] = {}
+
+    def started(self, unit: str) -> None:
+        self._new.append(("start", unit, None))
+
+    def put(self, unit: str, record_json: str) -> None:
+        self._received.setdefault(unit, []).append(record_json)
+        self._new.append(("trial", unit, record_json))
+
+    def received(self, unit: str) -> list[str]:
+        return list(self._received.get(unit, []))
+
+    def drain(self) -> list:
+        new, self._new = self._new, []
+        return new
+
+    def forget(self, unit: str) -> None:
+        self._received.pop(unit, None)
+
+
+@ray.remote(num_cpus=1, max_retries=MAX_RETRIES)
+def _unit_task(spec: dict, done: list[str], collector) -> dict:
+    unit = _unit_id(unit_key(spec))
+    delivered = ray.get(collector.received.remote(unit))  # by an earlier attempt of this task, if any
+    ray.get(collector.started.remote(unit))
+    timing = run_unit(spec, list(done) + delivered, lambda record: ray.get(collector.put.remote(unit, record)))
+    timing["node"] = ray.get_runtime_context().get_node_id()[:12]
+    timing["node_ip"] = ray.util.get_node_ip_address()
+    timing["retried"] = bool(delivered)
+    return timing
+
+
+def _require_token_auth() -> None:
+    mode = os.environ.get(AUTH_ENV, "token")
+    if mode != "token":
+        raise SweepError(f"{AUTH_ENV}={mode!r}: the sweep keeps Ray's token authentication on; unset it or set "
+                         "it to 'token' (every node of a cluster needs the same token, ~/.ray/auth_token)")
+    os.environ[AUTH_ENV] = "token"
+
+
+class RayEngine:
+    """Units as Ray tasks on a local instance (`address` None, `workers` CPUs) or on the cluster at `address`."""
+
+    def __init__(self, address: Optional[str] = None, workers: Optional[int] = None, dashboard: bool = False,
+                 task_memory_gb: float = DEFAULT_TASK_MEMORY_GB):
+        if not task_memory_gb > 0:
+            raise SweepError(f"--task-memory-gb: expected a number > 0, got {task_memory_gb!r}")
+        self.address, self.workers, self.dashboard = address, workers, dashboard
+        self.task_memory = int(task_memory_gb * 2 ** 30)
+        self._started_here = False
+
+    def __enter__(self) -> "RayEngine":
+        _require_token_auth()
+        if ray.is_initialized():
+            raise SweepError("ray: this process is already connected to Ray; the sweep connects by itself")
+        if self.address is None:
+            # Ray's single-machine mode: node IP, and so every listener, on the loopback address (module docstring).
+            os.environ[SINGLE_MACHINE_ENV] = "0"
+            ray_constants.ENABLE_RAY_CLUSTER = False
+            ray.init(num_cpus=self.workers, include_dashboard=self.dashboard, log_to_driver=False,
+                     configure_logging=False)
+            self._started_here = True
+        else:
+            try:
+                ray.init(address=self.address, log_to_driver=False, configure_logging=False)
+            except (ConnectionError, ValueError, RuntimeError) as error:
+                raise SweepError(f"--address {self.address}: cannot connect to a Ray cluster ({error})") from None
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        ray.shutdown()
+
+    def describe(self) -> dict:
+        nodes = [n for n in ray.nodes() if n.get("Alive")]
+        return {"engine": "ray", "ray_version": ray.__version__,
+                "address": self.address or "local instance", "nodes": len(nodes),
+                "cpus": int(sum(n["Resources"].get("CPU", 0) for n in nodes)),
+                "node_names": sorted(n["NodeManagerAddress"] for n in nodes),
+                "task_memory_bytes": self.task_memory, "token_auth": bool(is_token_auth_enabled()),
+                "dashboard": bool(self.dashboard)}
+
+    def run(self, units: Sequence[tuple[dict, list[str]]], driver: SweepDriver) -> None:
+        here = ray.get_runtime_context().get_node_id()
+        # On the driver's node: a lost worker node then loses only the trials in flight there.
+        collector = RecordCollector.options(
+            scheduling_strategy=NodeAffinitySchedulingStrategy(here, soft=False)).remote()
+        keys = {}
+        for spec, done in units:
+            reference = _unit_task.options(memory=self.task_memory).remote(spec, done, collector)
+            keys[reference] = unit_key(spec)
+        pending = list(keys)
+
+        def drain():
+            for kind, unit, payload in ray.get(collector.drain.remote()):
+                point, _, condition = unit.partition("|")
+                key = (int(point), condition)
+                if kind == "start":
+                    driver.unit_started(key)
+                else:
+                    driver.trial_done(key, payload)
+
+        try:
+            while pending:
+                finished, pending = ray.wait(pending, num_returns=1, timeout=POLL_S)
+                drain()
+                for reference in finished:
+                    try:
+                        timing = ray.get(reference)
+                    except (ray.exceptions.RayTaskError, ray.exceptions.WorkerCrashedError,
+                            ray.exceptions.NodeDiedError) as error:
+                        raise SweepError(f"unit {keys[reference]} failed after {MAX_RETRIES} retries ({error}); "
+                                         "the trials delivered so far are saved: rerun with --resume") from error
+                    drain()  # its last record was handed over before it returned
+                    driver.unit_done(timing)
+                    collector.forget.remote(_unit_id(keys[reference]))
+        except BaseException:
+            for reference in pending:
+                ray.cancel(reference, force=True)
+            raise
+        finally:
+            drain()
