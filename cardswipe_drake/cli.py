@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .sweep_cli import add_sweep_parser
+
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", metavar="F.yaml", help="scenario file layered over the packaged default")
@@ -231,6 +233,11 @@ def _experiment_args(p):
     p.add_argument("--json", action="store_true")
 
 
+def cmd_sweep(args) -> int:
+    from .sweep_command import run_sweep_command
+    return run_sweep_command(args)
+
+
 def _load_detector(path):
     if not path:
         return None
@@ -313,6 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = verbs.add_parser("reproduce", help="both experiments, every condition, figures and report.md")
     _experiment_args(p)
     p.set_defaults(run=cmd_reproduce)
+
+    add_sweep_parser(verbs, cmd_sweep)
 
     p = verbs.add_parser("diagram", help="draw the wired Diagram (GetGraphvizString)")
     _scenario_args(p)

@@ -50,7 +50,7 @@ from cardswipe_drake.records import TrialRecord, run_metadata, to_json
 from cardswipe_drake.scenario import ScenarioError, load_scenario, scenario_to_yaml
 from cardswipe_drake.sweep_store import SWEEP_DB_FILENAME, SweepStore
 
-ENGINES = ("local", "ray")
+from cardswipe_drake.sweep_cli import ENGINES
 LOCK_FILENAME = "sweep.sqlite.lock"
 SWEEP_SEED_SCHEME = ("numpy.random.SeedSequence([base_seed, zlib.crc32(point overrides as sorted JSON), "
                      "zlib.crc32(condition), trial_index]).generate_state(1, numpy.uint32)[0]")

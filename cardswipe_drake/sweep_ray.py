@@ -31,7 +31,7 @@ from cardswipe_drake.sweep import SweepDriver, SweepError, run_unit, unit_key
 LOOPBACK = "127.0.0.1"
 SINGLE_MACHINE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 AUTH_ENV = "RAY_AUTH_MODE"
-DEFAULT_TASK_MEMORY_GB = 2.0  # a trial process with its station peaks well under 1 GB; Ray schedules by this
+from cardswipe_drake.sweep_cli import DEFAULT_TASK_MEMORY_GB
 MAX_RETRIES = 3
 POLL_S = 0.25
 
