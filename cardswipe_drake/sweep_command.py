@@ -67,10 +67,10 @@ def run_sweep_command(args) -> int:
     if seed < 0:
         raise SweepError(f"--seed: expected an integer >= 0, got {seed}")
     out_dir = Path(args.out)
+    engine = _engine(args)  # bad engine options fail before any calibration
     options = {}
     if any(c.detector for c in conditions):
         options = _detector_options(args, points, out_dir)
-    engine = _engine(args)
     with engine if isinstance(engine, RayEngine) else contextlib.nullcontext():
         summary = run_sweep(points, scenarios, conditions, args.trials, out_dir, base_seed=seed, engine=engine,
                             runner_factory=PHYSICS_RUNNER, runner_options_for=lambda i: options.get(i, {}),

@@ -96,28 +96,42 @@ class RayEngine:
             raise SweepError(f"--task-memory-gb: expected a number > 0, got {task_memory_gb!r}")
         self.address, self.workers, self.dashboard = address, workers, dashboard
         self.task_memory = int(task_memory_gb * 2 ** 30)
-        self._started_here = False
+        self._saved_mode = None
 
     def __enter__(self) -> "RayEngine":
         _require_token_auth()
         if ray.is_initialized():
             raise SweepError("ray: this process is already connected to Ray; the sweep connects by itself")
-        if self.address is None:
-            # Ray's single-machine mode: node IP, and so every listener, on the loopback address (module docstring).
+        if self.address is None or self.address.partition(":")[0] in (LOOPBACK, "localhost"):
+            # Ray's single-machine mode: node IP, and so every listener, on the loopback address (module docstring);
+            # for a cluster on 127.0.0.1 (ray_loopback.py) it keeps the driver from dialling the interface address.
+            self._saved_mode = (os.environ.get(SINGLE_MACHINE_ENV), ray_constants.ENABLE_RAY_CLUSTER)
             os.environ[SINGLE_MACHINE_ENV] = "0"
             ray_constants.ENABLE_RAY_CLUSTER = False
-            ray.init(num_cpus=self.workers, include_dashboard=self.dashboard, log_to_driver=False,
-                     configure_logging=False)
-            self._started_here = True
-        else:
-            try:
+        try:
+            if self.address is None:
+                # "local": a new instance, never a cluster that happens to run on this machine.
+                ray.init(address="local", num_cpus=self.workers, include_dashboard=self.dashboard,
+                         log_to_driver=False, configure_logging=False)
+            else:
                 ray.init(address=self.address, log_to_driver=False, configure_logging=False)
-            except (ConnectionError, ValueError, RuntimeError) as error:
-                raise SweepError(f"--address {self.address}: cannot connect to a Ray cluster ({error})") from None
+        except (ConnectionError, ValueError, RuntimeError) as error:
+            self._restore_mode()
+            raise SweepError(f"--address {self.address}: cannot start or reach Ray ({error})") from None
         return self
 
     def __exit__(self, *exc_info) -> None:
         ray.shutdown()
+        self._restore_mode()
+
+    def _restore_mode(self) -> None:
+        if self._saved_mode is not None:  # this process may start or join clusters later
+            environment, ray_constants.ENABLE_RAY_CLUSTER = self._saved_mode
+            if environment is None:
+                os.environ.pop(SINGLE_MACHINE_ENV, None)
+            else:
+                os.environ[SINGLE_MACHINE_ENV] = environment
+            self._saved_mode = None
 
     def describe(self) -> dict:
         nodes = [n for n in ray.nodes() if n.get("Alive")]
