@@ -6,7 +6,9 @@ Runs the same sweep (Exp. 1, one condition, one point per gap) four times into a
 local with 1 worker (this process), local with 2 workers (the process pool), and Ray with a local instance of
 2 CPUs. For each it prints the wall time, the sum of the units' wall and CPU times (sweep_units.csv), the speed-up
 over one worker, and for Ray the overhead per unit: wall x CPUs - the units' wall time, over the units (time a CPU
-spent not running a unit: dispatch, result hand-over, idle tail), and the instance's start-up time apart.
+spent not running a unit: dispatch, result hand-over, idle tail; on a busy machine the units' wall time grows
+with the wait for a core and this can go negative), the cores obtained (units' CPU / wall), and the Ray
+instance's start-up time apart.
 The goals (issue 14): speed-up >= 1.8x over one worker with 2 workers, and Ray's overhead < 1 s per unit.
 It also checks that the three stores hold the same records.
 """
@@ -83,10 +85,11 @@ def main() -> None:
             unit_wall = sum(u[0] for u in units)
             results[name] = (summary["wall_time_s"], stored)
             overhead = (summary["wall_time_s"] * cpus - unit_wall) / len(units)
+            unit_cpu = sum(u[1] for u in units)
             print(f"{name}: wall {summary['wall_time_s']:.1f} s (+ {startup:.1f} s start-up), units' wall "
-                  f"{unit_wall:.1f} s, units' CPU {sum(u[1] for u in units):.1f} s (of which station set-up "
-                  f"{sum(u[2] for u in units):.1f} s), CPU-time not in a unit {overhead:.2f} s per unit, "
-                  f"load average {os.getloadavg()[0]:.2f}")
+                  f"{unit_wall:.1f} s, units' CPU {unit_cpu:.1f} s (set-up {sum(u[2] for u in units):.1f} s), "
+                  f"cores obtained {unit_cpu / summary['wall_time_s']:.2f}, worker time not in a unit "
+                  f"{overhead:.2f} s per unit, load average {os.getloadavg()[0]:.2f}")
     one = results["local, 1 worker"][0]
     for name, (wall, _) in results.items():
         print(f"speed-up over one worker, {name}: {one / wall:.2f}x")
