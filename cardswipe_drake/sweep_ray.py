@@ -40,6 +40,11 @@ def _unit_id(key) -> str:
     return f"{key[0]}|{key[1]}"
 
 
+def _key_of(unit: str) -> tuple[int, str]:
+    point, _, condition = unit.partition("|")
+    return int(point), condition
+
+
 @ray.remote(num_cpus=0)
 class RecordCollector:
     """The hand-over point between tasks and the driver. It keeps a unit's records until the unit has finished,
@@ -153,29 +158,30 @@ class RayEngine:
             keys[reference] = unit_key(spec)
         pending = list(keys)
 
-        def drain():
-            for kind, unit, payload in ray.get(collector.drain.remote()):
-                point, _, condition = unit.partition("|")
-                key = (int(point), condition)
+        def drain(finished=()):
+            """Hands the delivered trials to the driver, then the finished units, then the new starts (so that
+            a unit that ends as the next begins is not counted running beside it)."""
+            messages = ray.get(collector.drain.remote())
+            for kind, unit, payload in messages:
+                if kind == "trial":
+                    driver.trial_done(_key_of(unit), payload)
+            for reference in finished:
+                try:
+                    timing = ray.get(reference)
+                except (ray.exceptions.RayTaskError, ray.exceptions.WorkerCrashedError,
+                        ray.exceptions.NodeDiedError) as error:
+                    raise SweepError(f"unit {keys[reference]} failed after {MAX_RETRIES} retries ({error}); "
+                                     "the trials delivered so far are saved: rerun with --resume") from error
+                driver.unit_done(timing)  # its last record was handed over before it returned
+                collector.forget.remote(_unit_id(keys[reference]))
+            for kind, unit, payload in messages:
                 if kind == "start":
-                    driver.unit_started(key)
-                else:
-                    driver.trial_done(key, payload)
+                    driver.unit_started(_key_of(unit))
 
         try:
             while pending:
-                finished, pending = ray.wait(pending, num_returns=1, timeout=POLL_S)
-                drain()
-                for reference in finished:
-                    try:
-                        timing = ray.get(reference)
-                    except (ray.exceptions.RayTaskError, ray.exceptions.WorkerCrashedError,
-                            ray.exceptions.NodeDiedError) as error:
-                        raise SweepError(f"unit {keys[reference]} failed after {MAX_RETRIES} retries ({error}); "
-                                         "the trials delivered so far are saved: rerun with --resume") from error
-                    drain()  # its last record was handed over before it returned
-                    driver.unit_done(timing)
-                    collector.forget.remote(_unit_id(keys[reference]))
+                finished, pending = ray.wait(pending, num_returns=len(pending), timeout=POLL_S)
+                drain(finished)
         except BaseException:
             for reference in pending:
                 ray.cancel(reference, force=True)
