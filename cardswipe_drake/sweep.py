@@ -182,7 +182,7 @@ def run_unit(spec: Mapping, done: Sequence[str], emit: Callable[[str], None],
     "scenario_yaml", "options_json"}, all plain data. Each finished trial's record goes to `emit` as JSON
     before the next trial starts. Returns the unit's timing: wall, CPU (this process) and setup seconds.
     """
-    started_wall, started_cpu = time.perf_counter(), time.process_time()
+    started_wall, started_cpu, started_at = time.perf_counter(), time.process_time(), time.time()
     condition = condition_by_key(spec["condition"])
     point = SweepPoint(int(spec["point"]), tuple(json.loads(spec["overrides"]).items()))
     records = [record_from_json(text) for text in done]
@@ -199,7 +199,8 @@ def run_unit(spec: Mapping, done: Sequence[str], emit: Callable[[str], None],
         ran += 1
     return {"point": point.index, "condition": condition.key, "trials_run": ran,
             "wall_time_s": time.perf_counter() - started_wall, "cpu_time_s": time.process_time() - started_cpu,
-            "setup_time_s": setup, "node": socket.gethostname(), "pid": os.getpid()}
+            "setup_time_s": setup, "node": socket.gethostname(), "pid": os.getpid(),
+            "started_at": started_at, "finished_at": time.time()}
 
 
 # --- the driver ----------------------------------------------------------------------------------------------

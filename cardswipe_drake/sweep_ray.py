@@ -3,10 +3,11 @@
 Each unit is a task declaring one CPU and a memory reservation; Ray schedules them over the cluster's nodes
 (no scheduler of ours). The unit travels as plain data: the point's scenario as YAML text, the runner's
 "module:function" name and its options (a detector model as the bytes of its .npz, see sweep_runner.py), so no
-node reads the driver's disk. After each trial the task hands the record to a `RecordCollector` actor pinned to
-the driver's node and waits for the hand-over; the driver drains the actor and writes the store. When a worker
-dies, Ray retries its task (max_retries); the new attempt asks the actor which trials the dead one delivered,
-rebuilds the memory from them and continues after them, and the store drops any trial it already holds.
+node reads the driver's disk. After each trial the task posts the record to a `RecordCollector` actor pinned to
+the driver's node, which the driver empties into the store. When a worker dies, Ray retries its task
+(max_retries): the new attempt starts the unit again from the trials stored when it was submitted, delivers the
+trials the dead attempt had delivered a second time (the same records: same seeds, same memory), and the store
+keeps each (point, condition, trial) once, checking that the copies agree.
 
 Security. Ray's token authentication stays on (RAY_AUTH_MODE=token; anything else is refused), the dashboard is
 off unless asked for, and a local instance (no address) listens on 127.0.0.1 only. Ray has no bind-address
@@ -18,7 +19,9 @@ every listener, is the loopback address (tests/test_sweep.py checks the listenin
 
 from __future__ import annotations
 
+import json
 import os
+import time
 from typing import Optional, Sequence
 
 import ray
@@ -34,6 +37,7 @@ AUTH_ENV = "RAY_AUTH_MODE"
 from cardswipe_drake.sweep_cli import DEFAULT_TASK_MEMORY_GB
 MAX_RETRIES = 3
 POLL_S = 0.25
+HANDOVER_TIMEOUT_S = 60.0
 
 
 def _unit_id(key) -> str:
@@ -47,40 +51,32 @@ def _key_of(unit: str) -> tuple[int, str]:
 
 @ray.remote(num_cpus=0)
 class RecordCollector:
-    """The hand-over point between tasks and the driver. It keeps a unit's records until the unit has finished,
-    so that a retried task can continue after the trials its dead attempt delivered."""
+    """The hand-over point between the tasks and the driver: a mailbox the driver empties every POLL_S."""
 
     def __init__(self):
         self._new: list = []
-        self._received: dict[str, list[str]] = {}
 
     def started(self, unit: str) -> None:
         self._new.append(("start", unit, None))
 
     def put(self, unit: str, record_json: str) -> None:
-        self._received.setdefault(unit, []).append(record_json)
         self._new.append(("trial", unit, record_json))
-
-    def received(self, unit: str) -> list[str]:
-        return list(self._received.get(unit, []))
 
     def drain(self) -> list:
         new, self._new = self._new, []
         return new
 
-    def forget(self, unit: str) -> None:
-        self._received.pop(unit, None)
-
 
 @ray.remote(num_cpus=1, max_retries=MAX_RETRIES)
 def _unit_task(spec: dict, done: list[str], collector) -> dict:
+    # No ray.get in here: a task blocked in ray.get hands its CPU back to Ray, which starts another task on it
+    # (measured: 4 units at once on a 2-CPU instance when each record waited for its hand-over). Calls from one
+    # caller reach an actor in order, so the records arrive in trial order all the same.
     unit = _unit_id(unit_key(spec))
-    delivered = ray.get(collector.received.remote(unit))  # by an earlier attempt of this task, if any
-    ray.get(collector.started.remote(unit))
-    timing = run_unit(spec, list(done) + delivered, lambda record: ray.get(collector.put.remote(unit, record)))
+    collector.started.remote(unit)
+    timing = run_unit(spec, done, lambda record: collector.put.remote(unit, record))
     timing["node"] = ray.get_runtime_context().get_node_id()[:12]
     timing["node_ip"] = ray.util.get_node_ip_address()
-    timing["retried"] = bool(delivered)
     return timing
 
 
@@ -152,11 +148,13 @@ class RayEngine:
         # On the driver's node: a lost worker node then loses only the trials in flight there.
         collector = RecordCollector.options(
             scheduling_strategy=NodeAffinitySchedulingStrategy(here, soft=False)).remote()
-        keys = {}
+        keys, expected, delivered = {}, {}, {}
         for spec, done in units:
             reference = _unit_task.options(memory=self.task_memory).remote(spec, done, collector)
             keys[reference] = unit_key(spec)
-        pending = list(keys)
+            expected[unit_key(spec)] = set(range(len(done), int(spec["trials"])))
+            delivered[unit_key(spec)] = set()
+        pending, finished_units = list(keys), []
 
         def drain(finished=()):
             """Hands the delivered trials to the driver, then the finished units, then the new starts (so that
@@ -165,6 +163,7 @@ class RayEngine:
             for kind, unit, payload in messages:
                 if kind == "trial":
                     driver.trial_done(_key_of(unit), payload)
+                    delivered[_key_of(unit)].add(json.loads(payload)["trial_index"])
             for reference in finished:
                 try:
                     timing = ray.get(reference)
@@ -172,8 +171,8 @@ class RayEngine:
                         ray.exceptions.NodeDiedError) as error:
                     raise SweepError(f"unit {keys[reference]} failed after {MAX_RETRIES} retries ({error}); "
                                      "the trials delivered so far are saved: rerun with --resume") from error
-                driver.unit_done(timing)  # its last record was handed over before it returned
-                collector.forget.remote(_unit_id(keys[reference]))
+                driver.unit_done(timing)
+                finished_units.append((keys[reference], timing["trials_run"]))
             for kind, unit, payload in messages:
                 if kind == "start":
                     driver.unit_started(_key_of(unit))
@@ -182,9 +181,16 @@ class RayEngine:
             while pending:
                 finished, pending = ray.wait(pending, num_returns=len(pending), timeout=POLL_S)
                 drain(finished)
+            # A task's last records may reach the actor just after its result reaches us.
+            deadline = time.monotonic() + HANDOVER_TIMEOUT_S
+            while any(not expected[key] <= delivered[key] for key, ran in finished_units
+                      if ran == len(expected[key])):
+                if time.monotonic() > deadline:
+                    raise SweepError("records of finished units did not arrive within "
+                                     f"{HANDOVER_TIMEOUT_S:.0f} s; the trials received are saved: rerun with --resume")
+                time.sleep(POLL_S)
+                drain()
         except BaseException:
             for reference in pending:
                 ray.cancel(reference, force=True)
             raise
-        finally:
-            drain()

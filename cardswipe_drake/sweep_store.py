@@ -8,7 +8,8 @@ a trial arriving twice (a Ray task retried after its worker died) is stored once
           swept key (named by the key, e.g. "reader.gap", value as JSON), so a query can select by parameter
   trials  records.TRIAL_COLUMNS + point; primary key (point, condition, trial_index)
   moves   records.MOVE_COLUMNS + point; primary key (point, condition, trial_index, move_index)
-  units   one row per finished (point, condition) of a session: engine, node, worker pid, wall and CPU time
+  units   one row per finished (point, condition) of a session: engine, node, worker pid, wall and CPU time,
+          start and end (Unix time)
   meta    key -> JSON value
 """
 
@@ -71,6 +72,8 @@ CREATE TABLE IF NOT EXISTS units (
     wall_time_s  REAL    NOT NULL,
     cpu_time_s   REAL    NOT NULL,
     setup_time_s REAL    NOT NULL,
+    started_at   REAL,
+    finished_at  REAL,
     PRIMARY KEY (session, point, condition)
 );
 CREATE TABLE IF NOT EXISTS meta (
@@ -222,10 +225,10 @@ class SweepStore:
         """One finished unit of work of `session` (the keys of sweep.run_unit's timing)."""
         self._transaction([(
             "INSERT OR REPLACE INTO units (session, point, condition, engine, node, pid, trials_run, wall_time_s, "
-            "cpu_time_s, setup_time_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "cpu_time_s, setup_time_s, started_at, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (session, timing["point"], timing["condition"], timing["engine"], timing.get("node"),
              timing.get("pid"), timing["trials_run"], timing["wall_time_s"], timing["cpu_time_s"],
-             timing["setup_time_s"]))])
+             timing["setup_time_s"], timing.get("started_at"), timing.get("finished_at")))])
 
     def units(self, session: Optional[int] = None) -> list[dict]:
         query, parameters = "SELECT * FROM units", ()

@@ -43,9 +43,15 @@ def records(out: Path):
         "SELECT point, condition, trial_index, seed, success, reason, n_moves, max_bend_deg FROM trials "
         "ORDER BY 1, 2, 3").fetchall()
     moves = connection.execute("SELECT * FROM moves ORDER BY 1, 2, 3, 4").fetchall()
-    units = connection.execute("SELECT wall_time_s, cpu_time_s, setup_time_s FROM units").fetchall()
+    units = connection.execute(
+        "SELECT wall_time_s, cpu_time_s, setup_time_s, started_at, finished_at FROM units").fetchall()
     connection.close()
     return (rows, moves), units
+
+
+def at_once(units) -> int:
+    """The most units running at the same moment (from their start and end times)."""
+    return max(sum(u[3] <= v[3] < u[4] for u in units) for v in units)
 
 
 def main() -> None:
@@ -89,7 +95,8 @@ def main() -> None:
             print(f"{name}: wall {summary['wall_time_s']:.1f} s (+ {startup:.1f} s start-up), units' wall "
                   f"{unit_wall:.1f} s, units' CPU {unit_cpu:.1f} s (set-up {sum(u[2] for u in units):.1f} s), "
                   f"cores obtained {unit_cpu / summary['wall_time_s']:.2f}, worker time not in a unit "
-                  f"{overhead:.2f} s per unit, load average {os.getloadavg()[0]:.2f}")
+                  f"{overhead:.2f} s per unit, at most {at_once(units)} units at once, "
+                  f"load average {os.getloadavg()[0]:.2f}")
     one = results["local, 1 worker"][0]
     for name, (wall, _) in results.items():
         print(f"speed-up over one worker, {name}: {one / wall:.2f}x")

@@ -225,6 +225,20 @@ def test_same_records_on_local_on_a_ray_instance_and_on_a_two_node_ray_cluster(t
         assert stop_marked(ray_env) == [], "Ray processes outlived the test's cluster"
 
 
+def test_ray_runs_at_most_one_unit_per_declared_cpu(tmp_path, ray_env):
+    """A task that blocked on Ray (e.g. waiting for each record's hand-over) would give its CPU back and let Ray
+    start more units than CPUs; the units' start and end times show how many ran at once."""
+    with RayEngine(workers=2) as engine:
+        sweep(tmp_path, engine, trials=2, options={"trial_sleep": 0.3},
+              grid=["reader.gap=[0.0012,0.0013,0.0014,0.0015]"])
+    connection = sqlite3.connect(tmp_path / SWEEP_DB_FILENAME)
+    spans = connection.execute("SELECT started_at, finished_at FROM units").fetchall()
+    connection.close()
+    assert len(spans) == 4
+    at_once = max(sum(start <= moment < end for start, end in spans) for moment, _ in spans)
+    assert at_once == 2
+
+
 # --- failures ---------------------------------------------------------------------------------------------------
 def test_a_killed_ray_worker_is_retried_and_the_store_holds_each_trial_once(tmp_path, ray_env):
     options = {"trial_sleep": 0.4}
@@ -261,6 +275,8 @@ def test_a_killed_ray_worker_is_retried_and_the_store_holds_each_trial_once(tmp_
     connection.close()
     assert len(keys) == len(set(keys)) == 8
     assert killed[0] not in pids  # the killed attempt's unit was finished by a retry in another worker
+    # The retry delivered again what the killed attempt had delivered, and the store kept one copy.
+    assert summary["duplicates_dropped"] >= 1
 
 
 def test_resume_after_the_driver_is_killed(tmp_path, ray_env):
