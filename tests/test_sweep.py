@@ -74,12 +74,14 @@ def count(out):
 
 
 def marked_processes(marker):
-    """PIDs of live processes whose environment holds `marker` (Ray's processes inherit their starter's)."""
+    """PIDs of live Ray processes whose environment holds `marker` (Ray's processes inherit their starter's; other
+    children of this test, such as multiprocessing's resource tracker, carry it too and are left alone)."""
     found = []
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit() and int(entry.name) != os.getpid():
             try:
-                if marker.encode() in (entry / "environ").read_bytes():
+                if (marker.encode() in (entry / "environ").read_bytes()
+                        and b"ray" in (entry / "cmdline").read_bytes()):
                     found.append(int(entry.name))
             except OSError:
                 continue
@@ -313,6 +315,10 @@ def test_resume_after_the_driver_is_killed(tmp_path, ray_env):
         summary = sweep(out, engine, trials=5, options=options, grid=grid, resume=True)
     assert summary["trials_new"] == 10 - interrupted
     assert stored(out) == stored(tmp_path / "whole")
+    # --resume on the other engine, one more trial per unit: the same as an uninterrupted 6-trial sweep.
+    sweep(tmp_path / "whole6", LocalEngine(1), trials=6, options=options, grid=grid)
+    summary = sweep(out, LocalEngine(2), trials=6, options=options, grid=grid, resume=True)
+    assert summary["trials_new"] == 2 and stored(out) == stored(tmp_path / "whole6")
 
 
 # --- the real physics -----------------------------------------------------------------------------------------------
