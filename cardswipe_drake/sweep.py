@@ -374,6 +374,9 @@ def run_sweep(points: Sequence[SweepPoint], scenario_yamls: Sequence[str], condi
         raise SweepError(f"--trials: expected a positive integer, got {trials!r}")
     if len(points) != len(scenario_yamls) or not points:
         raise SweepError("points: expected one scenario per point and at least one point")
+    keys = [c.key for c in conditions]
+    if not keys or len(set(keys)) != len(keys):
+        raise SweepError(f"--condition: expected each condition at most once, got {keys}")
     factory = runner_factory_name(runner_factory)
     options = {p.index: json.loads(to_json(runner_options_for(p.index), "runner options")) for p in points}
     out_dir = Path(out_dir)

@@ -27,7 +27,9 @@ from cardswipe_drake.experiments import CONDITIONS, make_models
 from cardswipe_drake.sweep import (
     LocalEngine, SweepError, SweepPoint, grid_points, load_points_file, parse_grid, point_scenarios, run_sweep,
     sweep_trial_seed)
+from cardswipe_drake.report import wilson_interval
 from cardswipe_drake.sweep_ray import RayEngine
+from cardswipe_drake.sweep_report import write_sweep_report
 from cardswipe_drake.sweep_store import SWEEP_DB_FILENAME
 
 import test_experiments
@@ -163,6 +165,7 @@ def test_a_grid_is_the_full_factorial_and_each_point_has_its_own_seeds(tmp_path)
     (["--points", "missing.yaml"], "--points"),
     (["--grid", "reader.gap=[0.0012]", "--engine", "local", "--address", "127.0.0.1:1"], "--address"),
     (["--grid", "reader.gap=[0.0012]", "--condition", "top-down"], "condition"),
+    (["--grid", "reader.gap=[0.0012]", "--condition", "neither", "--condition", "neither"], "--condition"),
 ])
 def test_bad_sweep_arguments_exit_2_naming_the_option(tmp_path, capsys, arguments, named):
     out = tmp_path / "out"
@@ -170,6 +173,28 @@ def test_bad_sweep_arguments_exit_2_naming_the_option(tmp_path, capsys, argument
     assert code == 2
     assert named in capsys.readouterr().err
     assert not (out / SWEEP_DB_FILENAME).exists()
+
+
+def test_the_report_comes_from_the_store_alone(tmp_path):
+    conditions = [CONDITIONS["exp1/both"], CONDITIONS["exp1/neither"]]
+    grid = ["reader.gap=[0.0012,0.0014]", "sequencer.max_moves=[6,12]"]
+    sweep(tmp_path, LocalEngine(1), trials=4, grid=grid, conditions=conditions)
+    path = write_sweep_report(tmp_path)
+    report = path.read_text(encoding="utf-8")
+    connection = sqlite3.connect(tmp_path / SWEEP_DB_FILENAME)
+    rows = connection.execute(
+        'SELECT p.label, t.condition, SUM(t.success), COUNT(*), SUM(t.damaged) FROM trials t JOIN points p '
+        'USING (point) WHERE p."reader.gap" = \'0.0014\' GROUP BY t.point, t.condition').fetchall()
+    connection.close()
+    assert len(rows) == 2 * 2  # the swept keys are columns of the points table
+    for label, condition, k, n, damaged in rows:
+        low, high = wilson_interval(k, n)
+        assert f"{label} | {condition} | {k}/{n} | {k / n:.2f} | [{low:.2f}, {high:.2f}] |" in report
+        assert f"| {damaged} | {damaged / n:.2f} |" in report
+    for figure in ("sweep_reader_gap.png", "sweep_sequencer_max_moves.png", "sweep_heatmap.png"):
+        assert (tmp_path / figure).stat().st_size > 10_000 and f"({figure})" in report
+    assert "pooled over the other swept keys" not in report  # that is said in the figures
+    assert "| 0 | " in report and "| local " in report  # the session, its engine
 
 
 # --- the same records on every engine ------------------------------------------------------------------------
@@ -288,7 +313,9 @@ def test_resume_after_the_driver_is_killed(tmp_path, ray_env):
     out = tmp_path / "killed"
     script = textwrap.dedent(f"""
         import test_sweep as t
-        from cardswipe_drake.sweep_ray import RayEngine
+        from cardswipe_drake.report import wilson_interval
+from cardswipe_drake.sweep_ray import RayEngine
+from cardswipe_drake.sweep_report import write_sweep_report
         with RayEngine(workers=2) as engine:
             t.sweep({str(out)!r}, engine, trials=5, options={options!r}, grid={grid!r})
         print("not killed")
