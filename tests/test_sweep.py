@@ -24,10 +24,10 @@ import pytest
 
 from cardswipe_drake.cli import main as cli_main
 from cardswipe_drake.experiments import CONDITIONS, make_models
+from cardswipe_drake.report import wilson_interval
 from cardswipe_drake.sweep import (
     LocalEngine, SweepError, SweepPoint, grid_points, load_points_file, parse_grid, point_scenarios, run_sweep,
     sweep_trial_seed)
-from cardswipe_drake.report import wilson_interval
 from cardswipe_drake.sweep_ray import RayEngine
 from cardswipe_drake.sweep_report import write_sweep_report
 from cardswipe_drake.sweep_store import SWEEP_DB_FILENAME
@@ -313,9 +313,7 @@ def test_resume_after_the_driver_is_killed(tmp_path, ray_env):
     out = tmp_path / "killed"
     script = textwrap.dedent(f"""
         import test_sweep as t
-        from cardswipe_drake.report import wilson_interval
-from cardswipe_drake.sweep_ray import RayEngine
-from cardswipe_drake.sweep_report import write_sweep_report
+        from cardswipe_drake.sweep_ray import RayEngine
         with RayEngine(workers=2) as engine:
             t.sweep({str(out)!r}, engine, trials=5, options={options!r}, grid={grid!r})
         print("not killed")
