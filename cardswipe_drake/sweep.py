@@ -10,8 +10,9 @@ independent, so they are spread over the engine's workers:
 
 Either way a unit is shipped as data (the point's scenario as YAML text, the runner's name and options) and
 hands each trial's record back the moment the trial ends; the driver alone writes the sweep's store
-(sweep_store.py), so a killed worker loses only its trial in flight. A unit started again (a retried Ray task,
-or --resume) rebuilds its memory from the trials already delivered and continues after them.
+(sweep_store.py), so a killed worker loses only its trial in flight. A unit started again rebuilds its memory
+from the trials it is given and continues after them: on --resume those are the stored ones; a retried Ray task
+gets those stored when it was first submitted, so it redelivers some trials, which the store keeps once.
 
 Seeds: trial i of condition c at point p gets `sweep_trial_seed(base_seed, p, c, i)`, a hash of the base seed,
 the point's overrides (as canonical JSON, so a point keeps its seeds in any grid order), the condition and i.
