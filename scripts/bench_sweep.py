@@ -9,6 +9,7 @@ over one worker, and for Ray the overhead per unit: wall x CPUs - the units' wal
 spent not running a unit: dispatch, result hand-over, idle tail; on a busy machine the units' wall time grows
 with the wait for a core and this can go negative), the cores obtained (units' CPU / wall), and the Ray
 instance's start-up time apart.
+It also prints, per engine, the time from one unit's end to the next unit's start (the engine's dispatch).
 The goals (issue 14): speed-up >= 1.8x over one worker with 2 workers, and Ray's overhead < 1 s per unit.
 It also checks that the three stores hold the same records.
 """
@@ -54,6 +55,17 @@ def at_once(units) -> int:
     return max(sum(u[3] <= v[3] < u[4] for u in units) for v in units)
 
 
+def start_gaps(units) -> list:
+    """For each unit started after another ended: its start minus the latest end before it (the time from a CPU
+    coming free to the engine starting the next unit on it: dispatch, process start, station cache lookup)."""
+    gaps = []
+    for unit in units:
+        ended_before = [u[4] for u in units if u[4] <= unit[3]]
+        if ended_before:
+            gaps.append(unit[3] - max(ended_before))
+    return gaps
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--gaps", default="0.0012,0.0013,0.0014,0.0016", help="reader.gap values (m), one point each")
@@ -95,7 +107,8 @@ def main() -> None:
             print(f"{name}: wall {summary['wall_time_s']:.1f} s (+ {startup:.1f} s start-up), units' wall "
                   f"{unit_wall:.1f} s, units' CPU {unit_cpu:.1f} s (set-up {sum(u[2] for u in units):.1f} s), "
                   f"cores obtained {unit_cpu / summary['wall_time_s']:.2f}, worker time not in a unit "
-                  f"{overhead:.2f} s per unit, at most {at_once(units)} units at once, "
+                  f"{overhead:.2f} s per unit, at most {at_once(units)} units at once, gaps from a unit's end "
+                  f"to the next start {', '.join(f'{g:.2f}' for g in start_gaps(units)) or '-'} s, "
                   f"load average {os.getloadavg()[0]:.2f}")
     one = results["local, 1 worker"][0]
     for name, (wall, _) in results.items():
