@@ -66,8 +66,10 @@ def run_sweep_command(args) -> int:
     seed = load_scenario(args.scenario, args.overrides).seed if args.seed is None else args.seed
     if seed < 0:
         raise SweepError(f"--seed: expected an integer >= 0, got {seed}")
+    if args.trials < 1:
+        raise SweepError(f"--trials: expected a positive integer, got {args.trials}")
     out_dir = Path(args.out)
-    engine = _engine(args)  # bad engine options fail before any calibration
+    engine = _engine(args)  # bad options fail before any calibration
     options = {}
     if any(c.detector for c in conditions):
         options = _detector_options(args, points, out_dir)

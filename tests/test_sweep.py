@@ -165,6 +165,7 @@ def test_a_grid_is_the_full_factorial_and_each_point_has_its_own_seeds(tmp_path)
     (["--points", "missing.yaml"], "--points"),
     (["--grid", "reader.gap=[0.0012]", "--engine", "local", "--address", "127.0.0.1:1"], "--address"),
     (["--grid", "reader.gap=[0.0012]", "--condition", "top-down"], "condition"),
+    (["--grid", "reader.gap=[0.0012]", "--trials", "0"], "--trials"),
     (["--grid", "reader.gap=[0.0012]", "--condition", "neither", "--condition", "neither"], "--condition"),
 ])
 def test_bad_sweep_arguments_exit_2_naming_the_option(tmp_path, capsys, arguments, named):
