@@ -13,6 +13,8 @@ import yaml
 from .cli_args import HelpFormatter, float_in, int_in, offset_mm
 from .outputs import OutputPathError, check_output_file, check_output_folder
 
+from .sweep_cli import add_sweep_parser
+
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", metavar="F.yaml",
@@ -327,6 +329,11 @@ def _experiment_args(p):
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
+def cmd_sweep(args) -> int:
+    from .sweep_command import run_sweep_command
+    return run_sweep_command(args)
+
+
 def _load_detector(path):
     if not path:
         return None
@@ -473,6 +480,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", metavar="RUN_DIR", help="the run folder holding trials.csv, moves.csv and meta.csv")
     p.add_argument("--out", required=True, metavar="DIR", help="the new run folder (must not hold a trials.sqlite)")
     p.set_defaults(run=cmd_restore)
+
+    add_sweep_parser(verbs, cmd_sweep)
 
     p = _verb(verbs, "diagram", "draw the wired Diagram (GetGraphvizString; .svg/.png/.pdf need Graphviz)",
               _example("cardswipe diagram --out diagram.svg"))
