@@ -13,7 +13,7 @@ narrow + f (face - narrow), so f = 0 is the narrow reading and f = 1 the paper's
   python scripts/anchor_sensitivity.py run --sizes 0.333,0.667 --trials 50 --out runs/sensitivity
   python scripts/anchor_sensitivity.py report --size 0=docs/results/narrow/trials.csv \
       --size 0.333=runs/sensitivity/f0.333 --size 0.667=runs/sensitivity/f0.667 \
-      --size 1=runs/paper100-faces --out docs/results/sensitivity
+      --size 1=runs/paper100-faces --first 50 --out docs/results/sensitivity
 """
 
 import argparse
@@ -82,10 +82,13 @@ def _rows(source: Path):
                    row["damaged"] in ("1", "True", "true"))
 
 
-def summarize_size(source: Path) -> dict:
+def summarize_size(source: Path, first: int = None) -> dict:
+    """Per condition: n, successes, damaged, first read and the Wilson interval, over trials 0 .. first-1 (all
+    when None), so that runs of different lengths compare over the same trials."""
     by_condition = {}
     for condition, index, success, damaged in _rows(source):
-        by_condition.setdefault(condition, []).append((index, success, damaged))
+        if first is None or index < first:
+            by_condition.setdefault(condition, []).append((index, success, damaged))
     out = {}
     for condition in CONDITIONS:
         trials = sorted(by_condition.get(condition, []))
@@ -101,7 +104,7 @@ def cmd_report(args) -> int:
     sizes = {}
     for spec in args.size:
         f, _, path = spec.partition("=")
-        sizes[float(f)] = summarize_size(Path(path))
+        sizes[float(f)] = summarize_size(Path(path), args.first)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     fs = sorted(sizes)
@@ -128,7 +131,8 @@ def cmd_report(args) -> int:
         exp, key = condition.split("/")
         rate_axes.axhline(PAPER_RESULTS[exp][key], color=colour, ls=":", lw=1)
         damage_axes.plot(present, [r["damaged"] / r["n"] for r in rows], marker="x", color=colour, label=condition)
-    rate_axes.set_title("success rate (Wilson 95%); dotted: the paper's")
+    over = "all trials" if args.first is None else f"trials 0-{args.first - 1}"
+    rate_axes.set_title(f"success rate over {over} (Wilson 95%); dotted: the paper's")
     damage_axes.set_title("damaged trials (bent or forced out)")
     for axes in (rate_axes, damage_axes):
         axes.set_xlabel("region size f (0: narrow reading, 1: the reader's end faces)")
@@ -154,6 +158,7 @@ def main() -> int:
     p.set_defaults(run=cmd_run)
     p = verbs.add_parser("report")
     p.add_argument("--size", action="append", required=True, metavar="F=PATH")
+    p.add_argument("--first", type=int, metavar="N", help="count only each condition's trials 0 .. N-1")
     p.add_argument("--out", default="docs/results/sensitivity")
     p.set_defaults(run=cmd_report)
     args = parser.parse_args()
