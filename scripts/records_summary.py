@@ -1,0 +1,81 @@
+"""Figures quoted in the README and the closing note, from exported trial CSVs (trials.csv or sweep_trials.csv).
+
+    python scripts/records_summary.py first-read docs/results/trials.csv
+        per condition (and sweep point): reads, the first read's trial index, and reads after it
+    python scripts/records_summary.py compare docs/results/narrow/trials.csv runs/check/trials.csv
+        the trials both files hold, column by column, leaving out the clock columns; floats compared to 1e-6
+"""
+
+import argparse
+import csv
+import math
+import sys
+from collections import defaultdict
+
+CLOCK_COLUMNS = {"wall_time_s", "completed_at"}
+
+
+def _truthy(text: str) -> bool:
+    return text in ("1", "True", "true")
+
+
+def first_read(path: str) -> int:
+    groups = defaultdict(list)
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            key = (row.get("point", ""), row["condition"])
+            groups[key].append((int(row["trial_index"]), _truthy(row["success"]), _truthy(row["damaged"])))
+    for (point, condition), trials in sorted(groups.items()):
+        trials.sort()
+        first = next((i for i, success, _ in trials if success), None)
+        after = [success for i, success, _ in trials if first is not None and i > first]
+        label = f"point {point} {condition}" if point else condition
+        print(f"{label}: {sum(s for _, s, _ in trials)}/{len(trials)} reads, damaged {sum(d for *_, d in trials)}, "
+              f"first read {first}, after it {sum(after)}/{len(after)}" if first is not None else
+              f"{label}: 0/{len(trials)} reads, damaged {sum(d for *_, d in trials)}, no read")
+    return 0
+
+
+def _same(a: str, b: str) -> bool:
+    if a == b:
+        return True
+    try:
+        return math.isclose(float(a), float(b), rel_tol=1e-6, abs_tol=1e-9)
+    except ValueError:
+        return False
+
+
+def compare(path_a: str, path_b: str) -> int:
+    def load(path):
+        with open(path, newline="") as f:
+            return {(r["condition"], r["trial_index"]): r for r in csv.DictReader(f)}
+    a, b = load(path_a), load(path_b)
+    common = sorted(set(a) & set(b))
+    differences = 0
+    for key in common:
+        for column in a[key]:
+            if column in CLOCK_COLUMNS or column not in b[key]:
+                continue
+            if not _same(a[key][column], b[key][column]):
+                differences += 1
+                print(f"{key}: {column}: {a[key][column]!r} != {b[key][column]!r}")
+    print(f"{len(common)} trials in both files; {differences} differing values outside the clock columns")
+    return 1 if differences else 0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    verbs = parser.add_subparsers(dest="verb", required=True)
+    verbs.add_parser("first-read").add_argument("csv")
+    p = verbs.add_parser("compare")
+    p.add_argument("a")
+    p.add_argument("b")
+    args = parser.parse_args()
+    try:
+        return first_read(args.csv) if args.verb == "first-read" else compare(args.a, args.b)
+    except BrokenPipeError:  # piped into head
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
