@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .cli_args import HelpFormatter, float_in, int_in, offset_mm
-from .outputs import OutputPathError, check_output_file, check_output_folder
+from cardswipe_drake.cli_args import HelpFormatter, float_in, int_in, offset_mm
+from cardswipe_drake.outputs import OutputPathError, check_output_file, check_output_folder
 
-from .sweep_cli import add_sweep_parser
+from cardswipe_drake.experiments.sweep_cli import add_sweep_parser
 
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
@@ -66,14 +66,14 @@ def _keep_serving(args, meshcat) -> None:
 
 
 def _load(args):
-    from .scenario import load_scenario
+    from cardswipe_drake.scenario import load_scenario
     return load_scenario(args.scenario, args.overrides)
 
 
 def _meshcat(args):
     if not (getattr(args, "meshcat", False) or getattr(args, "record", None)):
         return None
-    from .visualization import start_meshcat
+    from cardswipe_drake.station.visualization import start_meshcat
     meshcat = start_meshcat()
     if args.meshcat:
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
@@ -94,8 +94,8 @@ def _print(summary: dict, as_json: bool) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from .simulation import plan_motion, run_plan, scenario_for_motion
-    from .station import build_station
+    from cardswipe_drake.runs.simulation import plan_motion, run_plan, scenario_for_motion
+    from cardswipe_drake.station.build import build_station
     scenario = scenario_for_motion(_load(args), args.motion)
     _check_record(args)
     rate = _realtime_rate(args)
@@ -112,9 +112,9 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_swipe(args) -> int:
-    from .simulation import SwipeRequest
-    from .station import build_station
-    from .swipe import swipe
+    from cardswipe_drake.runs.simulation import SwipeRequest
+    from cardswipe_drake.station.build import build_station
+    from cardswipe_drake.runs.swipe import swipe
     detector = _load_detector(args.detector)
     request = SwipeRequest(direction=args.direction, speed=args.speed, offset_mm=args.offset_mm,
                            tilt_deg=args.tilt_deg, start=args.start)
@@ -139,7 +139,7 @@ def cmd_swipe(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from .calibration import calibrate, summary
+    from cardswipe_drake.detection.calibration import calibrate, summary
     scenario = _load(args)
     check_output_file(args.out, "--out")
     check_output_file(_torques_path(args.out), "--out (its torques file)")
@@ -170,8 +170,8 @@ def _torques_path(model_path: str) -> Path:
 
 
 def cmd_plot(args) -> int:
-    from .detector import BackgroundModel, load_torques
-    from .plots import plot_calibration, plot_detection
+    from cardswipe_drake.detection.detector import BackgroundModel, load_torques
+    from cardswipe_drake.detection.plots import plot_calibration, plot_detection
     model = BackgroundModel.load(args.model)
     check_output_folder(args.out, "--out")
     T, times = load_torques(_torques_path(args.model))
@@ -190,12 +190,12 @@ def cmd_plot(args) -> int:
 
 
 def _detection_event(model, args):
-    from .simulation import plan_motion, run_plan
-    from .station import build_station
+    from cardswipe_drake.runs.simulation import plan_motion, run_plan
+    from cardswipe_drake.station.build import build_station
     station = build_station(_load(args), detector=model, detector_signal=model.signal)
     context = None
     plan = plan_motion(station, "press-wall")
-    from .simulation import make_simulator
+    from cardswipe_drake.runs.simulation import make_simulator
     simulator = make_simulator(station, plan.q_initial)
     run_plan(station, plan, simulator=simulator)
     logs = station.logs(simulator.get_context())
@@ -205,8 +205,8 @@ def _detection_event(model, args):
 
 
 def cmd_anchors(args) -> int:
-    from .anchors_view import show_anchors
-    from .visualization import start_meshcat
+    from cardswipe_drake.sequencing.anchors_view import show_anchors
+    from cardswipe_drake.station.visualization import start_meshcat
     scenario = _load(args)
     _check_record(args)
     meshcat = _meshcat(args) or start_meshcat()
@@ -225,7 +225,7 @@ def _experiment_detector(args, scenario, out_dir: Path) -> str:
         return str(Path(args.detector).resolve())
     path = out_dir / "background_model.npz"
     if not path.exists():
-        from .calibration import calibrate
+        from cardswipe_drake.detection.calibration import calibrate
         print(f"calibrating the background model ({args.calibration_samples} samples, mid-air) -> {path}",
               file=sys.stderr)
         model, _ = calibrate(scenario, samples=args.calibration_samples, progress=not args.json)
@@ -235,9 +235,9 @@ def _experiment_detector(args, scenario, out_dir: Path) -> str:
 
 
 def _run_experiments(args, conditions) -> int:
-    from . import experiments
-    from .preflight import check_experiment_inputs, relative_to_folder
-    from .scenario import scenario_to_yaml
+    from cardswipe_drake.experiments import runner as experiments
+    from cardswipe_drake.runs.preflight import check_experiment_inputs, relative_to_folder
+    from cardswipe_drake.scenario import scenario_to_yaml
     scenario = _load(args)
     out_dir = Path(args.out)
     needs_detector = any(c.detector for c in conditions)
@@ -276,7 +276,7 @@ def _run_experiments(args, conditions) -> int:
 
 
 def cmd_restore(args) -> int:
-    from . import experiments
+    from cardswipe_drake.experiments import runner as experiments
     check_output_folder(args.out, "--out")
     count = experiments.restore_from_csv(args.run_dir, args.out)
     print(f"restored {count} trials from {Path(args.run_dir) / 'trials.csv'} into {Path(args.out) / 'trials.sqlite'}; "
@@ -288,8 +288,8 @@ def _watch_trials(args):
     """--meshcat: every trial shown live in one Meshcat, in this process (one worker), paced."""
     if not args.meshcat:
         return None
-    from .trials import watch_live
-    from .visualization import start_meshcat
+    from cardswipe_drake.runs.trials import watch_live
+    from cardswipe_drake.station.visualization import start_meshcat
     rate = _realtime_rate(args)
     if args.workers not in (None, 1):
         print(f"cardswipe: --meshcat shows the trials one after another: --workers {args.workers} becomes 1",
@@ -302,12 +302,12 @@ def _watch_trials(args):
 
 
 def cmd_experiment(args) -> int:
-    from . import experiments
+    from cardswipe_drake.experiments import runner as experiments
     return _run_experiments(args, experiments.conditions_for(args.exp, args.condition))
 
 
 def cmd_reproduce(args) -> int:
-    from . import experiments
+    from cardswipe_drake.experiments import runner as experiments
     args.resume = args.resume or False
     return _run_experiments(args, experiments.all_conditions())
 
@@ -330,21 +330,21 @@ def _experiment_args(p):
 
 
 def cmd_sweep(args) -> int:
-    from .sweep_command import run_sweep_command
+    from cardswipe_drake.experiments.sweep_command import run_sweep_command
     return run_sweep_command(args)
 
 
 def _load_detector(path):
     if not path:
         return None
-    from .detector import BackgroundModel
+    from cardswipe_drake.detection.detector import BackgroundModel
     return BackgroundModel.load(path)
 
 
 def cmd_diagram(args) -> int:
-    from .scenario import load_scenario
-    from .station import build_station
-    from .visualization import check_diagram_output, write_diagram
+    from cardswipe_drake.scenario import load_scenario
+    from cardswipe_drake.station.build import build_station
+    from cardswipe_drake.station.visualization import check_diagram_output, write_diagram
     scenario = load_scenario(args.scenario, args.overrides)
     check_diagram_output(args.out)
     check_output_file(args.out, "--out")
@@ -354,7 +354,7 @@ def cmd_diagram(args) -> int:
 
 
 def cmd_view(args) -> int:
-    from .visualization import view_with_sliders
+    from cardswipe_drake.station.visualization import view_with_sliders
     view_with_sliders(_load(args), view=args.view)
     return 0
 
@@ -378,7 +378,7 @@ EXPERIMENT_EXIT = """exit status: 0 when every trial ran; 2 for bad input (nothi
 table, report.md and trials.csv count it)."""
 
 EXIT_TRIAL_ERRORS = 3
-TRIAL_RUNNER_FACTORY = "cardswipe_drake.trials:make_runner"  # experiments.RunnerFactory, found by name
+TRIAL_RUNNER_FACTORY = "cardswipe_drake.runs.trials:make_runner"  # experiments.RunnerFactory, found by name
 
 
 def _example(*lines: str) -> str:
@@ -518,7 +518,7 @@ def _version_text() -> str:
 
 
 def cmd_scenario(args) -> int:
-    from .scenario import scenario_keys, scenario_to_yaml
+    from cardswipe_drake.scenario import scenario_keys, scenario_to_yaml
     if args.what == "show":
         text = scenario_to_yaml(_load(args))
         print(json.dumps(yaml.safe_load(text), indent=2) if args.json else text, end="\n" if args.json else "")
@@ -537,10 +537,10 @@ def cmd_scenario(args) -> int:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from .detector import BackgroundModelFileError
-    from .experiments import ExperimentError
-    from .scenario import ScenarioError
-    from .visualization import DiagramOutputError
+    from cardswipe_drake.detection.detector import BackgroundModelFileError
+    from cardswipe_drake.experiments.runner import ExperimentError
+    from cardswipe_drake.scenario import ScenarioError
+    from cardswipe_drake.station.visualization import DiagramOutputError
     try:
         return args.run(args)
     except (ScenarioError, BackgroundModelFileError, ExperimentError, OutputPathError, DiagramOutputError,

@@ -4,7 +4,7 @@
 import argparse
 import math
 
-from .simulation import describe_offset_range, offset_in_range
+from cardswipe_drake.runs.simulation import describe_offset_range, offset_in_range
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):

@@ -18,7 +18,7 @@ from typing import List, Optional
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from .scenario_fields import FIELD_SPECS, FieldError, check_fields, check_value, describe_keys
+from cardswipe_drake.scenario_fields import FIELD_SPECS, FieldError, check_fields, check_value, describe_keys
 
 CARD_THICKNESS_ISO = 0.76e-3
 

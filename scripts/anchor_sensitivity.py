@@ -29,11 +29,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from pydrake.common.yaml import yaml_load  # noqa: E402
 
-from cardswipe_drake import experiments  # noqa: E402
-from cardswipe_drake.calibration import calibrate  # noqa: E402
-from cardswipe_drake.preflight import relative_to_folder  # noqa: E402
-from cardswipe_drake.records import TrialStore  # noqa: E402
-from cardswipe_drake.report import PAPER_RESULTS, wilson_interval  # noqa: E402
+from cardswipe_drake.experiments import runner as experiments  # noqa: E402
+from cardswipe_drake.detection.calibration import calibrate  # noqa: E402
+from cardswipe_drake.runs.preflight import relative_to_folder  # noqa: E402
+from cardswipe_drake.experiments.records import TrialStore  # noqa: E402
+from cardswipe_drake.experiments.report import PAPER_RESULTS, wilson_interval  # noqa: E402
 from cardswipe_drake.scenario import AnchorsConfig, load_scenario, scenario_to_yaml  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,7 +61,7 @@ def cmd_run(args) -> int:
             calibrate(scenario, samples=args.calibration_samples)[0].save(model)
         summary = experiments.run_conditions(
             CONDITIONS, trials=args.trials, seed=scenario.seed, workers=args.workers, out_dir=out,
-            resume=True, runner_factory="cardswipe_drake.trials:make_runner",
+            resume=True, runner_factory="cardswipe_drake.runs.trials:make_runner",
             scenario_yaml=scenario_to_yaml(scenario), runner_options={"detector_model": relative_to_folder(str(model), out)})
         for key, row in summary.items():
             print(f"f={f:.3f} {key}: {row['successes']}/{row['trials']} damaged {row['damaged']}")

@@ -27,7 +27,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
-from cardswipe_drake.detector import NUM_JOINTS, BackgroundModel, ConstraintDetector
+from cardswipe_drake.detection.detector import NUM_JOINTS, BackgroundModel, ConstraintDetector
 
 PAPER_N = 37790
 SAMPLE_PERIOD = 0.002
@@ -113,10 +113,10 @@ def bench_in_diagram(scenario=None, repeats: int = 3, request=None) -> dict:
     fires (whatever it sees), so both runs simulate the same physics and differ only by the detector's 500 Hz
     update, whose cost does not depend on delta or |S| (a hash lookup). Times are run_plan's simulation wall time
     (planning and building excluded)."""
-    from cardswipe_drake.calibration import SIGNAL_PORTS
+    from cardswipe_drake.detection.calibration import SIGNAL_PORTS
     from cardswipe_drake.scenario import load_scenario
-    from cardswipe_drake.simulation import SwipeRequest, make_simulator, plan_swipe, run_plan
-    from cardswipe_drake.station import build_station
+    from cardswipe_drake.runs.simulation import SwipeRequest, make_simulator, plan_swipe, run_plan
+    from cardswipe_drake.station.build import build_station
 
     if not isinstance(repeats, int) or repeats < 1:
         raise ValueError(f"bench_in_diagram: repeats must be an integer >= 1, got {repeats!r}")

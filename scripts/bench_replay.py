@@ -14,10 +14,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from cardswipe_drake import experiments
-from cardswipe_drake.calibration import calibrate
+from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.detection.calibration import calibrate
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
-from cardswipe_drake.trials import make_runner
+from cardswipe_drake.runs.trials import make_runner
 
 
 def main() -> int:

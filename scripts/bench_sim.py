@@ -60,21 +60,21 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (Adder, ConstantValueSource, Demultiplexer, LogVectorOutput, MatrixGain,
                                         Multiplexer, Saturation, TrajectorySource)
 
-from cardswipe_drake import card as card_module
-from cardswipe_drake import workcell as workcell_module
-from cardswipe_drake import reader as reader_module
-from cardswipe_drake.card import add_card
-from cardswipe_drake.detector import BackgroundModel, ConstraintDetector
-from cardswipe_drake.monitors import ContactMonitor, DamageMonitor
-from cardswipe_drake.motion import JointMoveSource
-from cardswipe_drake.reader import CardReaderOracle
-from cardswipe_drake.robot import add_wam_and_hand
+from cardswipe_drake.world import card as card_module
+from cardswipe_drake.world import workcell as workcell_module
+from cardswipe_drake.reader import read_model as reader_module
+from cardswipe_drake.world.card import add_card
+from cardswipe_drake.detection.detector import BackgroundModel, ConstraintDetector
+from cardswipe_drake.station.monitors import ContactMonitor, DamageMonitor
+from cardswipe_drake.station.motion import JointMoveSource
+from cardswipe_drake.reader.read_model import CardReaderOracle
+from cardswipe_drake.world.robot import add_wam_and_hand
 from cardswipe_drake.scenario import Scenario, apply_override, load_scenario
-from cardswipe_drake.sensing import add_torque_sensing
-from cardswipe_drake.station import (DAMAGE_PERIOD, _exclude_robot_card_collisions, _set_card_desired_state,
+from cardswipe_drake.station.sensing import add_torque_sensing
+from cardswipe_drake.station.build import (DAMAGE_PERIOD, _exclude_robot_card_collisions, _set_card_desired_state,
                                      build_station, make_control_plant)
-from cardswipe_drake.workcell import add_workcell
-import cardswipe_drake.simulation as simulation
+from cardswipe_drake.world.workcell import add_workcell
+import cardswipe_drake.runs.simulation as simulation
 
 CASES = ("free", "slot", "slot_cpp_extras", "slot_python", "station")
 # The goals: slot >= 8x real time; the Python systems add at most 30%.

@@ -23,12 +23,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from cardswipe_drake.experiments import conditions_for
-from cardswipe_drake.sweep import LocalEngine, grid_points, parse_grid, point_scenarios, run_sweep
-from cardswipe_drake.sweep_ray import RayEngine
-from cardswipe_drake.sweep_store import SWEEP_DB_FILENAME
+from cardswipe_drake.experiments.runner import conditions_for
+from cardswipe_drake.experiments.sweep import LocalEngine, grid_points, parse_grid, point_scenarios, run_sweep
+from cardswipe_drake.experiments.sweep_ray import RayEngine
+from cardswipe_drake.experiments.sweep_store import SWEEP_DB_FILENAME
 
-RUNNER = "cardswipe_drake.sweep_runner:make_runner"
+RUNNER = "cardswipe_drake.experiments.sweep_runner:make_runner"
 
 
 def cpu_model() -> str:

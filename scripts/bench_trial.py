@@ -26,10 +26,10 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from cardswipe_drake.calibration import calibrate
-from cardswipe_drake.experiments import condition_by_key, make_models, trial_seed
+from cardswipe_drake.detection.calibration import calibrate
+from cardswipe_drake.experiments.runner import condition_by_key, make_models, trial_seed
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
-from cardswipe_drake.trials import make_runner
+from cardswipe_drake.runs.trials import make_runner
 
 DEFAULT_CONDITIONS = ("exp1/detector", "exp2/top-down-no-learning")
 

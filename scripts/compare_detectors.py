@@ -49,16 +49,16 @@ from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
-from cardswipe_drake.calibration import (PAUSE, PAPER_SAMPLES, calibration_moves, mid_air, record_free_space,
+from cardswipe_drake.detection.calibration import (PAUSE, PAPER_SAMPLES, calibration_moves, mid_air, record_free_space,
                                          start_move)
-from cardswipe_drake.card import bend_angles_deg
-from cardswipe_drake.detector import BackgroundModel
-from cardswipe_drake.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
-from cardswipe_drake.robot import WAM_HOME
+from cardswipe_drake.world.card import bend_angles_deg
+from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
+from cardswipe_drake.world.robot import WAM_HOME
 from cardswipe_drake.scenario import Scenario, load_scenario
-from cardswipe_drake.simulation import (SEATED_HEIGHT, SETTLE_TIME, MotionPlan, SwipeRequest,
+from cardswipe_drake.runs.simulation import (SEATED_HEIGHT, SETTLE_TIME, MotionPlan, SwipeRequest,
                                         make_simulator, plan_motion, plan_swipe, slot_path)
-from cardswipe_drake.station import build_station
+from cardswipe_drake.station.build import build_station
 from pydrake.trajectories import PiecewisePolynomial
 
 SIGNALS = {"measured": "measured_torque", "residual": "external_torque_estimate"}
@@ -189,9 +189,9 @@ def sampling_mid_period():
     t_k records controller(x_{k+1}, desired_k): a torque no one commands, off the commanded one by
     M(q) (kp dq_d + kd dv_d) -- up to 6.5 N m on J2 during the calibration moves. Half a period later both have
     stepped, and the hold records controller(x_{k+1}, desired_{k+1}), the torque applied over the next step."""
-    import cardswipe_drake.sensing as sensing
+    import cardswipe_drake.station.sensing as sensing
     if not hasattr(sensing, "ZeroOrderHold"):
-        raise RuntimeError("cardswipe_drake.sensing no longer samples with ZeroOrderHold: update sampling_mid_period")
+        raise RuntimeError("cardswipe_drake.station.sensing no longer samples with ZeroOrderHold: update sampling_mid_period")
     original = sensing.ZeroOrderHold
 
     def hold_mid_period(period_sec, vector_size, offset_sec=0.0):

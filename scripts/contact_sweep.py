@@ -14,11 +14,11 @@ A stable setting has a gentle slide of a few newtons; a stiff one keeps the over
 import sys
 import time
 
-from cardswipe_drake.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
-from cardswipe_drake.robot import WAM_HOME
+from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
+from cardswipe_drake.world.robot import WAM_HOME
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.station import build_station
-import cardswipe_drake.simulation as sm
+from cardswipe_drake.station.build import build_station
+import cardswipe_drake.runs.simulation as sm
 
 
 def run(ov, kind):

@@ -15,10 +15,10 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_load_typed
 
-from cardswipe_drake.destinations import load_destinations, plot_destination_map
-from cardswipe_drake.records import META_SCENARIO_YAML, TrialStore
+from cardswipe_drake.experiments.destinations import load_destinations, plot_destination_map
+from cardswipe_drake.experiments.records import META_SCENARIO_YAML, TrialStore
 from cardswipe_drake.scenario import Scenario, validate
-from cardswipe_drake.station import build_station
+from cardswipe_drake.station.build import build_station
 
 
 def main() -> int:

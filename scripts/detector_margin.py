@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from cardswipe_drake.calibration import SIGNAL_PORTS, calibrate
-from cardswipe_drake.poses import IkError
+from cardswipe_drake.detection.calibration import SIGNAL_PORTS, calibrate
+from cardswipe_drake.world.poses import IkError
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.simulation import SwipeRequest, make_simulator, plan_swipe, run_plan
-from cardswipe_drake.station import build_station
+from cardswipe_drake.runs.simulation import SwipeRequest, make_simulator, plan_swipe, run_plan
+from cardswipe_drake.station.build import build_station
 
 NARROW = str(Path(__file__).resolve().parents[1] / "scenarios" / "narrow-anchors.yaml")
 REGIONS = [("end faces (default)", None, []), ("narrow", NARROW, [])]

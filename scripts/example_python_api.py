@@ -4,9 +4,9 @@
 """
 
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.simulation import SwipeRequest, plan_motion, run_plan
-from cardswipe_drake.station import build_station
-from cardswipe_drake.swipe import swipe
+from cardswipe_drake.runs.simulation import SwipeRequest, plan_motion, run_plan
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.runs.swipe import swipe
 
 
 def main():

@@ -13,14 +13,14 @@ import argparse
 
 import numpy as np
 
-from cardswipe_drake.anchors import card_edge_in_reader, compute_anchors
-from cardswipe_drake.calibration import calibrate
-from cardswipe_drake.learner import sample_candidates
-from cardswipe_drake.poses import polyline_trajectory
+from cardswipe_drake.sequencing.anchors import card_edge_in_reader, compute_anchors
+from cardswipe_drake.detection.calibration import calibrate
+from cardswipe_drake.sequencing.learner import sample_candidates
+from cardswipe_drake.world.poses import polyline_trajectory
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.sequencer import start_configuration
-from cardswipe_drake.simulation import MotionPlan, make_simulator, run_plan
-from cardswipe_drake.station import build_station
+from cardswipe_drake.sequencing.sequencer import start_configuration
+from cardswipe_drake.runs.simulation import MotionPlan, make_simulator, run_plan
+from cardswipe_drake.station.build import build_station
 
 
 def main():

@@ -15,8 +15,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from cardswipe_drake import experiments, trials
-from cardswipe_drake.calibration import calibrate
+from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.runs import trials
+from cardswipe_drake.detection.calibration import calibrate
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))

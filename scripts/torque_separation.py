@@ -17,10 +17,10 @@ import platform
 import numpy as np
 from sklearn.metrics import roc_auc_score
 
-from cardswipe_drake.calibration import SIGNAL_PORTS, record_free_space
+from cardswipe_drake.detection.calibration import SIGNAL_PORTS, record_free_space
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.simulation import SwipeRequest, make_simulator, plan_motion, plan_swipe, run_plan
-from cardswipe_drake.station import build_station
+from cardswipe_drake.runs.simulation import SwipeRequest, make_simulator, plan_motion, plan_swipe, run_plan
+from cardswipe_drake.station.build import build_station
 
 CONTACT_FORCE = 0.5  # N
 

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from pydrake.math import RotationMatrix
 
-from cardswipe_drake.anchors import (DIRECTIONS, PHASES, AnchorError, AnchorGeometry, anchor_points_in_world,
+from cardswipe_drake.sequencing.anchors import (DIRECTIONS, PHASES, AnchorError, AnchorGeometry, anchor_points_in_world,
                                      anchor_targets_in_reader, card_edge_in_reader, compute_anchors)
-from cardswipe_drake.anchors_view import MESHCAT_PREFIX, show_anchors
-from cardswipe_drake.learner import sample_candidates
-from cardswipe_drake.poses import card_pose_in_world
-from cardswipe_drake.reader import StripeSpec
+from cardswipe_drake.sequencing.anchors_view import MESHCAT_PREFIX, show_anchors
+from cardswipe_drake.sequencing.learner import sample_candidates
+from cardswipe_drake.world.poses import card_pose_in_world
+from cardswipe_drake.reader.read_model import StripeSpec
 from cardswipe_drake.scenario import ScenarioError, load_scenario
-from cardswipe_drake.station import build_station
+from cardswipe_drake.station.build import build_station
 
 MOVE = np.array([0.0, 0.03, 0.0])  # m, world: the reader moved 3 cm sideways
 EDGE_TOL = 2e-3  # m
@@ -191,7 +191,7 @@ def test_bad_inputs_are_named(station):
 
 @pytest.fixture(scope="module")
 def replay(tmp_path_factory):
-    from cardswipe_drake.visualization import start_meshcat
+    from cardswipe_drake.station.visualization import start_meshcat
     meshcat = start_meshcat()
     out = tmp_path_factory.mktemp("anchors") / "anchors_up.html"
     a = show_anchors(load_scenario(), "up", meshcat, record_html=str(out), hold=0.5, travel=0.5)

@@ -10,7 +10,7 @@ from pydrake.all import (AbstractValue, AddMultibodyPlant, BodyIndex, ConstantVa
                          DiagramBuilder, ExternallyAppliedSpatialForce, MultibodyPlantConfig, Simulator,
                          SpatialForce)
 
-from cardswipe_drake.card import X_GripCard, add_card, card_mass, layout_segments
+from cardswipe_drake.world.card import X_GripCard, add_card, card_mass, layout_segments
 from cardswipe_drake.scenario import load_scenario
 
 TIP_LOAD = 2e-3  # N: small, so that the deflection stays linear

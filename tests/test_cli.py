@@ -17,8 +17,8 @@ import pytest
 import yaml
 
 from cardswipe_drake import cli
-from cardswipe_drake.detector import BackgroundModel
-from cardswipe_drake.records import TrialStore
+from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.experiments.records import TrialStore
 from cardswipe_drake.scenario import load_scenario
 from cardswipe_drake.scenario_fields import FIELD_SPECS
 from test_experiments import FakeReaderRunner  # the scripted stand-in of the experiment runner

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from cardswipe_drake.destinations import (DestinationMapError, load_destinations, move_outcome,
+from cardswipe_drake.experiments.destinations import (DestinationMapError, load_destinations, move_outcome,
                                           plot_destination_map)
-from cardswipe_drake.poses import card_pose_in_world, solve_card_pose
-from cardswipe_drake.records import DB_FILENAME, TrialRecord, TrialStore
-from cardswipe_drake.robot import WAM_HOME
+from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose
+from cardswipe_drake.experiments.records import DB_FILENAME, TrialRecord, TrialStore
+from cardswipe_drake.world.robot import WAM_HOME
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.station import build_station
+from cardswipe_drake.station.build import build_station
 
 
 @pytest.fixture(scope="module")

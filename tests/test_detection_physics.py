@@ -27,16 +27,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardswipe_drake.calibration import (PAUSE, SIGNAL_PORTS, calibrate, calibration_moves, mid_air,
+from cardswipe_drake.detection.calibration import (PAUSE, SIGNAL_PORTS, calibrate, calibration_moves, mid_air,
                                          record_free_space, start_move)
-from cardswipe_drake.detector import BackgroundModel
-from cardswipe_drake.poses import card_pose_in_world, solve_card_pose
-from cardswipe_drake.robot import WAM_HOME
+from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose
+from cardswipe_drake.world.robot import WAM_HOME
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.simulation import (SETTLE_TIME, SwipeRequest, advance, make_simulator,
+from cardswipe_drake.runs.simulation import (SETTLE_TIME, SwipeRequest, advance, make_simulator,
                                         plan_motion, run_plan, slot_path, summarize)
-from cardswipe_drake.station import build_station
-from cardswipe_drake.swipe import swipe
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.runs.swipe import swipe
 
 CALIBRATION_SAMPLES = 8000  # 16 s of mid-air moves (the paper: 37790)
 HELD_OUT_SAMPLES = 4000

@@ -14,14 +14,14 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from cardswipe_drake.detector import (
+from cardswipe_drake.detection.detector import (
     FORMAT_VERSION,
     BackgroundModel,
     BackgroundModelError,
     BackgroundModelFileError,
     ConstraintDetector,
 )
-from cardswipe_drake.plots import plot_calibration, plot_detection
+from cardswipe_drake.detection.plots import plot_calibration, plot_detection
 
 PERIOD = 0.002
 KNOWN_VARIANCES = np.array([25.0, 9.0, 2.0, 1.0, 0.25, 0.09, 0.01])  # N·m², distinct so the axes are defined

@@ -20,13 +20,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardswipe_drake.experiments import (
+from cardswipe_drake.experiments.runner import (
     CONDITIONS, DIRECTION_DOWN, DIRECTION_UP, ERROR_REASON_PREFIX, ExperimentError, restore_from_csv,
     all_conditions, condition_by_key, conditions_for, execute_trial, make_models,
     rebuild_models, replay_path, run_conditions, trial_seed)
-from cardswipe_drake.planner import MoveOutcome, SequencePlanner
-from cardswipe_drake.records import DB_FILENAME, TrialRecord, TrialStore
-from cardswipe_drake.report import PAPER_RESULTS
+from cardswipe_drake.sequencing.planner import MoveOutcome, SequencePlanner
+from cardswipe_drake.experiments.records import DB_FILENAME, TrialRecord, TrialStore
+from cardswipe_drake.experiments.report import PAPER_RESULTS
 
 FACTORY = f"{__name__}:make_fake_runner"
 KILL_ENV = "CARDSWIPE_TEST_KILL_AT"  # "condition:index": SIGKILL this process inside that trial
@@ -253,7 +253,7 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path):
     killed = tmp_path / "killed"
     script = textwrap.dedent(f"""
         import {__name__} as t
-        from cardswipe_drake.experiments import CONDITIONS
+        from cardswipe_drake.experiments.runner import CONDITIONS
         t.run({str(killed)!r}, [CONDITIONS["exp1/both"], CONDITIONS["exp2/top-down"]],
               options={options!r})
         print("not killed")
@@ -343,7 +343,7 @@ def test_summary_csv_report_replays_and_progress(tmp_path, capsys):
     ({"seed": -3}, "seed"),
     ({"record_every": 0}, "record_every"),
     ({"runner_factory": "no_such_module:make"}, "runner_factory"),
-    ({"runner_factory": "cardswipe_drake.experiments"}, "runner_factory"),
+    ({"runner_factory": "cardswipe_drake.experiments.runner"}, "runner_factory"),
     ({"conditions": ["exp1/both", "exp1/both"]}, "conditions"),
 ])
 def test_bad_run_arguments_are_named(tmp_path, change, field):
@@ -358,7 +358,7 @@ def test_bad_run_arguments_are_named(tmp_path, change, field):
 def test_a_pool_starts_the_costliest_conditions_first():
     # The measured order of cost in the 100-trial run (README, Results): Exp. 2 without learning ~12 min each,
     # Exp. 2 with learning ~5, Exp. 1 with the detector ~4, the rest ~1.
-    from cardswipe_drake.experiments import all_conditions, expected_cost
+    from cardswipe_drake.experiments.runner import all_conditions, expected_cost
     order = [c.key for c in sorted(all_conditions(), key=expected_cost, reverse=True)]
     assert set(order[:2]) == {"exp2/top-down-no-learning", "exp2/bottom-up-no-learning"}
     assert set(order[2:4]) == {"exp2/top-down", "exp2/bottom-up"}
@@ -394,7 +394,7 @@ def test_a_terminated_pool_run_stops_its_workers_and_resumes(tmp_path):
     options = {"trial_sleep": 0.3}
     script = textwrap.dedent(f"""
         import {__name__} as t
-        from cardswipe_drake.experiments import CONDITIONS
+        from cardswipe_drake.experiments.runner import CONDITIONS
         t.run({str(out)!r}, [CONDITIONS["exp1/both"], CONDITIONS["exp2/top-down"]], trials=40, workers=2,
               options={options!r})
     """)
@@ -442,7 +442,7 @@ def test_a_raising_real_trial_is_recorded_and_the_batch_goes_on(tmp_path):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a model")
     summary = run_conditions([CONDITIONS["exp1/detector"]], 2, 0, 1, tmp_path / "run", False,
-                             "cardswipe_drake.trials:make_runner", progress=False, scenario_yaml=SCENARIO,
+                             "cardswipe_drake.runs.trials:make_runner", progress=False, scenario_yaml=SCENARIO,
                              runner_options={"detector_model": str(bad)})
     assert summary["exp1/detector"]["trials"] == 2 and summary["exp1/detector"]["errors"] == 2
     with TrialStore.open_folder(tmp_path / "run") as store:
@@ -460,7 +460,7 @@ def make_recording_runner(scenario_yaml, options):
 
 
 def test_the_run_folder_reaches_the_runner_but_not_the_stored_meta(tmp_path):
-    from cardswipe_drake.experiments import RUN_FOLDER_OPTION
+    from cardswipe_drake.experiments.runner import RUN_FOLDER_OPTION
     FACTORY_OPTIONS_SEEN.clear()
     run_conditions([CONDITIONS["exp1/both"]], 1, 0, 1, tmp_path / "run", False, f"{__name__}:make_recording_runner",
                    progress=False, scenario_yaml=SCENARIO, runner_options={"n_candidates": 8})

@@ -1,5 +1,6 @@
 """The package's modules import each other without a cycle, counting imports inside functions too (they hide a
-cycle from Python at import time, not from a reader)."""
+cycle from Python at import time, not from a reader), and every import between package modules sits at module
+level (a function-local import is how the old cycles were hidden)."""
 
 import ast
 from pathlib import Path
@@ -7,26 +8,48 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "cardswipe_drake"
 
 
-def _imports(path: Path) -> set:
-    """Package modules that `path` imports anywhere in its body (absolute or relative imports)."""
-    names = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.ImportFrom):
-            if node.level == 1:
-                base = node.module.split(".")[0] if node.module else None
-                names |= {base} if base else {alias.name for alias in node.names}
-            elif node.module and node.module.startswith("cardswipe_drake."):
-                names.add(node.module.split(".")[1])
-            elif node.module == "cardswipe_drake":
-                names |= {alias.name for alias in node.names}
-        elif isinstance(node, ast.Import):
-            names |= {a.name.split(".")[1] for a in node.names if a.name.startswith("cardswipe_drake.")}
-    return names
+def _module_name(path: Path) -> str:
+    """cardswipe_drake/station/build.py -> "station.build"; a package's __init__.py is the package itself."""
+    parts = path.relative_to(PACKAGE).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _modules() -> dict:
+    return {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+
+
+def _targets(node, path: Path, modules: dict) -> set:
+    """Package modules (dotted, without the "cardswipe_drake." prefix) that one import statement names."""
+    if isinstance(node, ast.Import):
+        candidates = [a.name for a in node.names]
+    else:
+        if node.level:
+            here = _module_name(path).split(".") if path.name == "__init__.py" else _module_name(path).split(".")[:-1]
+            base = ".".join(here[: len(here) - node.level + 1] + ([node.module] if node.module else []))
+            base = "cardswipe_drake" + ("." + base if base else "")
+        else:
+            base = node.module or ""
+        candidates = [base] + [f"{base}.{a.name}" for a in node.names]
+    found = set()
+    for name in candidates:
+        if name.startswith("cardswipe_drake."):
+            name = name[len("cardswipe_drake."):]
+            if name in modules:
+                found.add(name)
+    return found
 
 
 def _graph() -> dict:
-    modules = {p.stem for p in PACKAGE.glob("*.py")}
-    return {p.stem: _imports(p) & modules - {p.stem} for p in PACKAGE.glob("*.py")}
+    modules = _modules()
+    graph = {}
+    for name, path in modules.items():
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                edges |= _targets(node, path, modules)
+        # A package's own __init__ importing its submodules is not a cycle with them.
+        graph[name] = {e for e in edges if e != name and not name.startswith(e + ".") and not e.startswith(name + ".")}
+    return graph
 
 
 def _cycle(graph: dict):
@@ -60,7 +83,17 @@ def test_the_cycle_finder_finds_a_planted_cycle():
     assert _cycle({"a": {"b"}, "b": set()}) is None
 
 
+def test_the_parser_resolves_relative_and_absolute_imports(tmp_path):
+    modules = {"x.y": None, "x.z": None, "scenario": None}
+    here = PACKAGE / "x" / "y.py"
+    assert _targets(ast.parse("from .z import f").body[0], here, modules) == {"x.z"}
+    assert _targets(ast.parse("from ..scenario import S").body[0], here, modules) == {"scenario"}
+    assert _targets(ast.parse("from cardswipe_drake.x import z").body[0], here, modules) == {"x.z"}
+    assert _targets(ast.parse("import cardswipe_drake.x.z as m").body[0], here, modules) == {"x.z"}
+
+
 def test_the_package_has_no_import_cycle():
     graph = _graph()
-    assert "scenario" in graph and "anchors" in graph["trials"] | graph["preflight"], "the parser sees the imports"
+    assert "scenario" in graph and "sequencing.anchors" in graph["runs.trials"] | graph["runs.preflight"], \
+        "the parser sees the imports"
     assert _cycle(graph) is None, " -> ".join(_cycle(graph))

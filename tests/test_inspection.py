@@ -6,14 +6,15 @@ import dataclasses as dc
 import numpy as np
 import pytest
 
-from cardswipe_drake import experiments, trials
-from cardswipe_drake.inspection import VIEWS, bend_colour, view_pose
+from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.runs import trials
+from cardswipe_drake.station.inspection import VIEWS, bend_colour, view_pose
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
-from cardswipe_drake.simulation import make_simulator, plan_motion, run_plan
-from cardswipe_drake.station import build_station
-from cardswipe_drake.trials import make_runner
-from cardswipe_drake.visualization import start_meshcat
-from cardswipe_drake.workcell import reader_pose
+from cardswipe_drake.runs.simulation import make_simulator, plan_motion, run_plan
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.runs.trials import make_runner
+from cardswipe_drake.station.visualization import start_meshcat
+from cardswipe_drake.world.workcell import reader_pose
 
 READ_TRIAL = (2, 4190735365)  # exp1/neither trial 2 of docs/results/narrow/trials.csv (one slide, read there; any trial serves here)
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cardswipe_drake.learner import (
+from cardswipe_drake.sequencing.learner import (
     LearnerInputError, PhaseModel, make_phase_models, sample_candidates)
 
 N_JOINTS = 7

@@ -9,10 +9,10 @@ import sys
 import numpy as np
 from browser import MeshcatBrowser
 
-from cardswipe_drake.inspection import view_pose
+from cardswipe_drake.station.inspection import view_pose
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.visualization import view_with_sliders
-from cardswipe_drake.workcell import reader_pose
+from cardswipe_drake.station.visualization import view_with_sliders
+from cardswipe_drake.world.workcell import reader_pose
 
 CLI = [sys.executable, "-m", "cardswipe_drake.cli"]
 

@@ -15,12 +15,12 @@ import pytest
 from browser import MeshcatBrowser
 from PIL import Image
 
-from cardswipe_drake import experiments
-from cardswipe_drake.calibration import calibrate
-from cardswipe_drake.inspection import DETECTOR_RED, READ_GREEN, VIEWS
+from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.detection.calibration import calibrate
+from cardswipe_drake.station.inspection import DETECTOR_RED, READ_GREEN, VIEWS
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
-from cardswipe_drake.trials import make_runner
-from cardswipe_drake.workcell import reader_pose
+from cardswipe_drake.runs.trials import make_runner
+from cardswipe_drake.world.workcell import reader_pose
 
 READ_TRIAL = ("neither", 2, 4190735365)
 NARROW_ANCHORS = Path(__file__).resolve().parents[1] / "scenarios" / "narrow-anchors.yaml"

@@ -6,9 +6,9 @@ import sys
 from browser import MeshcatBrowser
 
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.simulation import plan_motion, run_plan
-from cardswipe_drake.station import build_station
-from cardswipe_drake.visualization import start_meshcat
+from cardswipe_drake.runs.simulation import plan_motion, run_plan
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.station.visualization import start_meshcat
 
 
 def test_recorded_swipe_shows_the_wam_the_card_and_the_reader(tmp_path):

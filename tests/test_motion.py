@@ -6,7 +6,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from cardswipe_drake.motion import JointMoveSource
+from cardswipe_drake.station.motion import JointMoveSource
 
 N = 7
 PERIOD = 0.002

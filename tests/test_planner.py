@@ -10,8 +10,8 @@ import copy
 import numpy as np
 import pytest
 
-from cardswipe_drake.learner import PhaseModel, make_phase_models
-from cardswipe_drake.planner import (
+from cardswipe_drake.sequencing.learner import PhaseModel, make_phase_models
+from cardswipe_drake.sequencing.planner import (
     PHASE_MOVE, REASON_BOUND, REASON_DAMAGED, REASON_NOT_READ, REASON_READ, RETURN_MOVE,
     MoveOutcome, PlannerInputError, SequencePlanner)
 

@@ -18,7 +18,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from cardswipe_drake.reader import (INCOMPLETE, LOST_CONTACT, MISSED_SLOT, REVERSED, STOPPED, TOO_FAST, TOO_SLOW,
+from cardswipe_drake.reader.read_model import (INCOMPLETE, LOST_CONTACT, MISSED_SLOT, REVERSED, STOPPED, TOO_FAST, TOO_SLOW,
                                     WRONG_ORIENTATION, CardReaderOracle, ReaderSegment, ReaderSpec, ReaderSpecError,
                                     ReadModel, StripeSpec)
 

@@ -10,8 +10,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from cardswipe_drake.planner import MoveOutcome, SequencePlanner
-from cardswipe_drake.records import (
+from cardswipe_drake.sequencing.planner import MoveOutcome, SequencePlanner
+from cardswipe_drake.experiments.records import (
     DB_FILENAME, META_SCENARIO_YAML, DuplicateTrialError, RecordsInputError, TrialRecord,
     TrialStore, run_metadata)
 
@@ -107,7 +107,7 @@ CRASHING_WRITER = textwrap.dedent("""
     import os, signal, sys
     sys.path.insert(0, {tests_dir!r})
     from test_records import trial
-    from cardswipe_drake.records import TrialStore
+    from cardswipe_drake.experiments.records import TrialStore
 
     store = TrialStore({db!r})
     store.write_trial(trial(index=0))

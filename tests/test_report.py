@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from cardswipe_drake.records import DB_FILENAME, META_SCENARIO_YAML, TrialRecord, TrialStore
-from cardswipe_drake.report import (
+from cardswipe_drake.experiments.records import DB_FILENAME, META_SCENARIO_YAML, TrialRecord, TrialStore
+from cardswipe_drake.experiments.report import (
     PAPER_RESULTS, PAPER_TRIALS, ReportInputError, compact_ranges, plot_exp1, plot_exp2,
     plot_learning_curves, running_rates, summarize, wilson_interval, write_report)
 

@@ -16,7 +16,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
 from pydrake.multibody.tree import JacobianWrtVariable, JointActuatorIndex
 from pydrake.systems.framework import DiagramBuilder
 
-from cardswipe_drake.robot import (
+from cardswipe_drake.world.robot import (
     CARD_GRIP_FRAME,
     WAM_HOME,
     WAM_JOINT_NAMES,

@@ -5,14 +5,14 @@ import csv
 import numpy as np
 import pytest
 
-from cardswipe_drake import experiments
-from cardswipe_drake.anchors import compute_anchors
-from cardswipe_drake.detector import BackgroundModel
-from cardswipe_drake.learner import make_phase_models
-from cardswipe_drake.planner import SequencePlanner
+from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.sequencing.anchors import compute_anchors
+from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.sequencing.learner import make_phase_models
+from cardswipe_drake.sequencing.planner import SequencePlanner
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
-from cardswipe_drake.sequencer import run_sequence, start_configuration
-from cardswipe_drake.station import build_station
+from cardswipe_drake.sequencing.sequencer import run_sequence, start_configuration
+from cardswipe_drake.station.build import build_station
 
 
 def _always_constrained_model():
@@ -56,7 +56,7 @@ def _rows(out_dir):
 
 def test_same_seed_same_records_on_the_real_physics(tmp_path):
     scenario = load_scenario()
-    common = dict(trials=3, seed=11, workers=1, resume=False, runner_factory="cardswipe_drake.trials:make_runner",
+    common = dict(trials=3, seed=11, workers=1, resume=False, runner_factory="cardswipe_drake.runs.trials:make_runner",
                   progress=False, scenario_yaml=scenario_to_yaml(scenario))
     experiments.run_conditions(["exp1/learning"], out_dir=tmp_path / "a", **common)
     experiments.run_conditions(["exp1/learning"], out_dir=tmp_path / "b", **common)
@@ -68,9 +68,9 @@ def test_a_short_real_run_reads_and_learns(tmp_path):
     """20 slides of Exp. 1 with learning from the reader (the detector off, to keep this test about 15 s: a
     detector condition costs ~10 s a trial). Seed 5 was picked because it shows the claim (first half 0/10,
     second 6/10 when chosen); the claim itself is tested by the full runs in the README's Results."""
-    from cardswipe_drake.records import TrialStore
+    from cardswipe_drake.experiments.records import TrialStore
     experiments.run_conditions(["exp1/learning"], trials=20, seed=5, workers=1, out_dir=tmp_path, resume=False,
-                               runner_factory="cardswipe_drake.trials:make_runner", progress=False,
+                               runner_factory="cardswipe_drake.runs.trials:make_runner", progress=False,
                                scenario_yaml=scenario_to_yaml(load_scenario()))
     trials = TrialStore.open_folder(tmp_path).load_trials("exp1/learning")
     success = [t.success for t in trials]
@@ -86,8 +86,8 @@ def test_inserts_and_slides_move_the_card_edge_along_a_straight_line(phases, pha
     """In mid-air (nothing to push it off its path) the sequencer's insert and slide keep the card's edge on the
     chord from its start to its destination; one joint-space move would arc it 1-3 mm off (a slide into the slot
     floor, an insert across the gap's mouth)."""
-    from cardswipe_drake.calibration import mid_air
-    from cardswipe_drake.poses import card_edge_in_reader
+    from cardswipe_drake.detection.calibration import mid_air
+    from cardswipe_drake.world.poses import card_edge_in_reader
     station = build_station(mid_air(load_scenario()), with_sequencer=True)
     anchors = compute_anchors(station, "down")
     q_start = start_configuration(station, phases, "down", anchors)
@@ -110,7 +110,7 @@ def test_inserts_and_slides_move_the_card_edge_along_a_straight_line(phases, pha
 
 def _aimed_region(station, p_R, q_seed):
     """Four identical anchors at the card-edge point p_R (in R): every candidate is that one destination."""
-    from cardswipe_drake.poses import card_pose_in_world, solve_card_pose
+    from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose
     return np.tile(solve_card_pose(station, card_pose_in_world(station, np.asarray(p_R)), q_seed), (4, 1))
 
 
@@ -119,7 +119,7 @@ def test_a_whole_sequence_aimed_at_the_gap_inserts_slides_and_reads(direction):
     """Exp. 2's chain on the real physics with the detector on (a model calibrated the paper's way, n = 8000):
     start straight out from the slot, insert into the gap's centre 0.5 mm off the floor, slide to the exit end
     0.5 mm over the floor. Nothing is constrained, and the reader reads during the slide."""
-    from cardswipe_drake.calibration import calibrate
+    from cardswipe_drake.detection.calibration import calibrate
     scenario = load_scenario()
     model, _ = calibrate(scenario, samples=8000, progress=False)
     station = build_station(scenario, detector=model, with_sequencer=True)

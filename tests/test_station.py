@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from cardswipe_drake.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
-from cardswipe_drake.robot import WAM_HOME
+from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
+from cardswipe_drake.world.robot import WAM_HOME
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.simulation import (SEATED_HEIGHT, SETTLE_TIME, MotionPlan, make_simulator, plan_motion,
+from cardswipe_drake.runs.simulation import (SEATED_HEIGHT, SETTLE_TIME, MotionPlan, make_simulator, plan_motion,
                                         run_plan, scenario_for_motion)
-from cardswipe_drake.station import build_station
+from cardswipe_drake.station.build import build_station
 
 
 def _run(motion, **overrides):

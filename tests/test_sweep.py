@@ -23,14 +23,14 @@ from pathlib import Path
 import pytest
 
 from cardswipe_drake.cli import main as cli_main
-from cardswipe_drake.experiments import CONDITIONS, make_models
-from cardswipe_drake.report import wilson_interval
-from cardswipe_drake.sweep import (
+from cardswipe_drake.experiments.runner import CONDITIONS, make_models
+from cardswipe_drake.experiments.report import wilson_interval
+from cardswipe_drake.experiments.sweep import (
     LocalEngine, SweepError, SweepPoint, grid_points, load_points_file, parse_grid, point_scenarios, run_sweep,
     sweep_trial_seed)
-from cardswipe_drake.sweep_ray import RayEngine
-from cardswipe_drake.sweep_report import write_sweep_report
-from cardswipe_drake.sweep_store import SWEEP_DB_FILENAME
+from cardswipe_drake.experiments.sweep_ray import RayEngine
+from cardswipe_drake.experiments.sweep_report import write_sweep_report
+from cardswipe_drake.experiments.sweep_store import SWEEP_DB_FILENAME
 
 import test_experiments
 
@@ -230,7 +230,7 @@ def test_same_records_on_local_on_a_ray_instance_and_on_a_two_node_ray_cluster(t
 
     port = free_port()
     node_env = {**os.environ, "RAY_AUTH_MODE": "token"}
-    loopback = [sys.executable, "-m", "cardswipe_drake.ray_loopback"]
+    loopback = [sys.executable, "-m", "cardswipe_drake.experiments.ray_loopback"]
     started = subprocess.run(loopback + ["--head", "--port", str(port), "--num-cpus", "1"],
                              env=node_env, capture_output=True, text=True, timeout=120)
     assert started.returncode == 0, started.stderr[-2000:]
@@ -314,7 +314,7 @@ def test_resume_after_the_driver_is_killed(tmp_path, ray_env):
     out = tmp_path / "killed"
     script = textwrap.dedent(f"""
         import test_sweep as t
-        from cardswipe_drake.sweep_ray import RayEngine
+        from cardswipe_drake.experiments.sweep_ray import RayEngine
         with RayEngine(workers=2) as engine:
             t.sweep({str(out)!r}, engine, trials=5, options={options!r}, grid={grid!r})
         print("not killed")

@@ -3,9 +3,9 @@
 import pytest
 
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.simulation import SwipeRequest
-from cardswipe_drake.station import build_station
-from cardswipe_drake.swipe import swipe
+from cardswipe_drake.runs.simulation import SwipeRequest
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.runs.swipe import swipe
 
 MESSAGE = load_scenario().card.track_data
 

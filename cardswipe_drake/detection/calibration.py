@@ -1,0 +1,145 @@
+"""Building the background model (paper §IV-A): swipe in mid-air, record the torques, fit the PCA grid.
+
+The reader is removed (its collision geometry is not registered, Fig. 3a) and the robot performs the
+sequencer's own kinds of movement with the card in its hand ("in the same spatial region where the card
+reader is placed"): minimum-jerk joint-space moves from the experiments' start configurations through start,
+insert and slide destinations drawn from the same anchor regions, and back, top-down and bottom-up, with the
+sequencer's durations. The torque signal is recorded at 500 Hz until n samples (the paper: 37790 = 75.58 s).
+"""
+
+import dataclasses as dc
+from typing import Dict, Optional
+
+import numpy as np
+from tqdm import tqdm
+
+from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.scenario import Scenario, apply_override, scenario_to_yaml
+from cardswipe_drake.runs.simulation import make_simulator
+
+PAPER_SAMPLES = 37790  # 75.58 s at 500 Hz
+SIGNAL_PORTS = {"measured": "measured_torque", "residual": "external_torque_estimate"}
+
+
+@dc.dataclass
+class CalibrationRun:
+    """What a calibration recorded: the torque matrix and its sample times (for Fig. 3b)."""
+
+    torques: np.ndarray  # (n, 7) N m
+    times: np.ndarray  # (n,) s
+    signal: str
+    scenario: Scenario
+
+
+def mid_air(scenario: Scenario) -> Scenario:
+    return apply_override(scenario, "reader.present=false")
+
+
+def calibration_moves(station, rng: np.random.Generator, count: int):
+    """`count` (destination, duration, straight) moves of the sequencer's own kinds (an insert and a slide, and
+    the returns that undo them, run along the straight line of the card's edge, as KnnSequencer moves them),
+    alternating top-down and bottom-up:
+    from the Exp. 2 start configuration through a start, an insert and a slide destination (each drawn from
+    its anchors' region), the returns the sequencer makes after a failure (slide -> insert -> start), back to
+    the start configuration; and the Exp. 1 slide from the top of the gap and back."""
+    from cardswipe_drake.sequencing.anchors import compute_anchors
+    from cardswipe_drake.sequencing.learner import sample_candidates
+    from cardswipe_drake.sequencing.sequencer import STRAIGHT_PHASES, start_configuration
+    d = station.scenario.sequencer.move_duration
+    straight = {phase: phase in STRAIGHT_PHASES for phase in ("start", "insert", "slide")}
+    moves = []
+    directions = ("down", "up")
+    regions = {direction: compute_anchors(station, direction) for direction in directions}
+    homes = {direction: (start_configuration(station, ["start", "insert", "slide"], direction, regions[direction]),
+                         start_configuration(station, ["slide"], direction, regions[direction]))
+             for direction in directions}
+    cycle = 0
+    while len(moves) < count:
+        direction = directions[cycle % 2]
+        anchors, (exp2_home, exp1_home) = regions[direction], homes[direction]
+        start, insert, slide = (sample_candidates(anchors.phases[p], n=1, rng=rng)[0]
+                                for p in ("start", "insert", "slide"))
+        # A move, or the return that undoes it, is straight iff its phase is (sequencer.STRAIGHT_PHASES).
+        moves += [(exp2_home, d.start, False), (start, d.start, straight["start"]),
+                  (insert, d.insert, straight["insert"]), (slide, d.slide, straight["slide"]),
+                  (insert, d.back, straight["slide"]), (start, d.back, straight["insert"]),
+                  (exp2_home, d.back, straight["start"]), (exp1_home, d.start, False),
+                  (sample_candidates(anchors.phases["slide"], n=1, rng=rng)[0], d.slide, straight["slide"]),
+                  (exp1_home, d.back, straight["slide"])]
+        cycle += 1
+    return moves[:count]
+
+
+def record_free_space(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: str = "measured",
+                      progress: bool = True, seed: Optional[int] = None) -> CalibrationRun:
+    """Runs mid-air swipes until `samples` torque vectors of `signal` are logged."""
+    from cardswipe_drake.world.robot import WAM_HOME
+    from cardswipe_drake.station.build import build_station
+    if signal not in SIGNAL_PORTS:
+        raise ValueError(f"signal {signal!r}: expected one of {sorted(SIGNAL_PORTS)}")
+    if samples < 10:
+        raise ValueError(f"samples {samples}: expected at least 10 torque vectors")
+    scenario = mid_air(scenario)
+    station = build_station(scenario, with_reader_oracle=False)
+    rng = np.random.default_rng(scenario.seed if seed is None else seed)
+    step = scenario.time_step
+    needed_time = samples * step
+    moves = calibration_moves(station, rng, count=max(3, int(np.ceil(needed_time / 0.4)) + 3))
+    q0 = moves[0][0]
+    simulator = make_simulator(station, q0, seed=seed)
+    context = simulator.get_mutable_context()
+    source = station.systems["move_source"]
+    source_context = source.GetMyMutableContextFromRoot(context)
+    bar = tqdm(total=samples, unit="sample", desc=f"calibrate ({signal})", disable=not progress, leave=False)
+    for destination, duration, straight in moves[1:]:
+        if context.get_time() >= needed_time:
+            break
+        start_move(station, context, destination, duration, straight)
+        simulator.AdvanceTo(context.get_time() + duration + PAUSE)
+        bar.n = min(samples, int(context.get_time() / step))
+        bar.refresh()
+    bar.close()
+    logs = station.logs(context)
+    torques = logs[SIGNAL_PORTS[signal]][:samples]
+    if len(torques) < samples:
+        raise RuntimeError(f"calibration logged {len(torques)} samples, fewer than the {samples} asked for")
+    return CalibrationRun(torques=torques, times=logs["time"][:samples], signal=signal, scenario=scenario)
+
+
+PAUSE = 0.05  # s at rest between moves, as the sequencer leaves between phases
+
+
+def start_move(station, context, destination, duration: float, straight: bool) -> None:
+    """Starts one calibration move on the station's move source (root context), as the sequencer would:
+    an insert or a slide (straight) along the straight line of the card's edge, anything else minimum-jerk in
+    joint space."""
+    source = station.systems["move_source"]
+    source_context = source.GetMyMutableContextFromRoot(context)
+    if straight:
+        from cardswipe_drake.world.poses import straight_edge_path
+        q_now = station.plant.GetPositions(station.plant_context(context), station.wam)
+        path = straight_edge_path(station, q_now, destination, duration)
+        path.shiftRight(context.get_time())
+        source.SetTrajectory(source_context, path)
+    else:
+        source.SetMove(source_context, destination, duration)
+
+
+def calibrate(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: Optional[str] = None,
+              delta: Optional[float] = None, components: Optional[int] = None, progress: bool = True):
+    """(BackgroundModel, CalibrationRun): the background model fitted on mid-air swipes. Signal, delta and
+    components default to the scenario's detector section (the paper's method: measured, 1/4, 2)."""
+    d = scenario.detector
+    signal = d.signal if signal is None else signal
+    run = record_free_space(scenario, samples, signal, progress)
+    model = BackgroundModel.fit(run.torques, delta=d.delta if delta is None else delta,
+                                components=d.components if components is None else components,
+                                scenario_name=scenario_to_yaml(scenario), signal=signal)
+    return model, run
+
+
+def summary(model: BackgroundModel, run: CalibrationRun, out: Optional[str]) -> Dict:
+    return dict(samples=int(len(run.torques)), signal=run.signal,
+                explained_variance_ratio=[float(v) for v in model.explained_variance_ratio],
+                first_two_components=float(np.sum(model.explained_variance_ratio[:2])),
+                cells=len(model.cells), delta=float(model.delta), out=out)

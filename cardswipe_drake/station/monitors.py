@@ -1,0 +1,148 @@
+"""Observers of a run: contact statistics, and the damage monitor (the paper's human experimenter).
+
+Neither feeds the robot: the robot knows only its joint torques and the reader's output.
+"""
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.framework import LeafSystem
+
+from cardswipe_drake.world.card import CardModel, chain_bend
+from cardswipe_drake.scenario import Scenario
+
+CONTACT_FORCE_THRESHOLD = 0.5  # N: "first contact" for detection latency (issue 3)
+
+
+class ContactMonitor(LeafSystem):
+    """Counts contact and records its peak, sampled every 2 ms.
+
+    Input ports:
+      contact_results (abstract ContactResults): the plant's contact results.
+    Output ports:
+      contact_stats (5): [steps with a hydroelastic contact surface, peak total contact force [N],
+        time of the first total force above 0.5 N [s] (NaN if none), current total force [N],
+        steps with point (fallback) contact].
+    """
+
+    def __init__(self, period: float = 0.002):
+        super().__init__()
+        self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        stats = self.DeclareDiscreteState(np.array([0.0, 0.0, np.nan, 0.0, 0.0]))
+        self.DeclareStateOutputPort("contact_stats", stats)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._UpdateStats)
+        self._stats = stats
+
+    def _UpdateStats(self, context, discrete_state):
+        results = self._results.Eval(context)
+        n_hydro, n_point = results.num_hydroelastic_contacts(), results.num_point_pair_contacts()
+        total = 0.0
+        for i in range(n_hydro):
+            total += math.hypot(*results.hydroelastic_contact_info(i).F_Ac_W().translational())
+        for i in range(n_point):
+            total += math.hypot(*results.point_pair_contact_info(i).contact_force())
+        steps_hydro, peak, first, _, steps_point = context.get_discrete_state(self._stats).get_value()
+        if np.isnan(first) and total > CONTACT_FORCE_THRESHOLD:
+            first = context.get_time()
+        discrete_state.get_mutable_vector(self._stats).set_value(np.array(
+            [steps_hydro + (n_hydro > 0), max(peak, total), first, total, steps_point + (n_point > 0)]))
+
+
+class DamageMonitor(LeafSystem):
+    """Flags a trial as failed when the card is bent too far or forced out of the gap (paper §VI-A: "the human
+    experimenter interrupted the robot and recorded a failure if the card was bent too much", Fig. 7).
+
+    Input ports:
+      card_state (2 m: hinge angles [rad], rates [rad/s]): the card model instance's state.
+      body_poses (abstract vector<RigidTransform>): the plant's body poses.
+    Output ports:
+      damage (7): [damaged (0/1, latched), largest height-wise bend [deg], largest length-wise bend [deg],
+        card_left_gap (0/1, latched), card_was_in_gap (0/1), deepest penetration of the card's lower strip into
+        a slot wall [m], deepest penetration of its bottom edge into the slot floor [m]].
+    "Forced out of the gap": after the card's bottom edge has been inside the slot, a point of that edge that is
+    still over the reader's length sits above the top face (or beyond a wall) while the card is bent height-wise
+    by more than damage.forced_out_bend_deg.
+    """
+
+    def __init__(self, card: CardModel, scenario: Scenario, X_WR, plant, period: float = 0.002):
+        super().__init__()
+        self._card_state = self.DeclareVectorInputPort("card_state", 2 * plant.num_positions(card.instance))
+        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([X_WR]))
+        damage = self.DeclareDiscreteState(7)
+        self.DeclareStateOutputPort("damage", damage)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._UpdateDamage)
+        self._damage = damage
+        self._max_bend = np.radians(scenario.damage.max_bend_deg)
+        self._forced_out_bend = np.radians(scenario.damage.forced_out_bend_deg)
+        # Which entries of q_card belong to each bend chain (position start indices, within the instance).
+        # The card instance's positions are contiguous in the plant; index them from the first.
+        hinges = card.height_hinges + card.length_hinges["left"] + card.length_hinges["right"]
+        starts = {j: plant.GetJointByName(j, card.instance).position_start() for j in hinges}
+        index = {j: start - min(starts.values()) for j, start in starts.items()}
+        self._height_idx = [index[j] for j in card.height_hinges]
+        # One chain from the card's left end to its right end (left hinges reversed, their angles negated).
+        self._length_idx = [index[j] for j in reversed(card.length_hinges["left"])] + \
+            [index[j] for j in card.length_hinges["right"]]
+        self._length_sign = [-1.0] * len(card.length_hinges["left"]) + [1.0] * len(card.length_hinges["right"])
+        # Sample points on each bottom segment's mid-plane, in its body frame: three along the bottom edge
+        # (row 0) and three along the strip's top (row 1).
+        self._edge_points = []
+        for seg in card.segments:
+            if seg.z_range[0] == 0.0:
+                xs = np.tile(np.linspace(seg.x_range[0], seg.x_range[1], 3), 2)
+                zs = np.repeat([0.0, seg.z_range[1]], 3)
+                pts = np.stack([xs, np.zeros(6), zs], axis=1) - np.array(seg.p_CBo)
+                self._edge_points.append((seg.body_index, pts.T.copy()))
+        self._half_thickness = scenario.card.thickness / 2
+        # Which sample points lie on the bottom edge (row 0 of each segment's six).
+        self._edge_row = np.tile(np.repeat([True, False], 3), len(self._edge_points))
+        self._X_RW = X_WR.inverse()
+        r = scenario.reader
+        self._gap_half = r.gap / 2
+        self._half_width = r.body_width / 2
+        self._half_gap = r.gap / 2 + scenario.card.thickness  # "in the gap", with a card's thickness of slack
+        self._depth = r.depth
+        self._half_length = r.body_length / 2 - 2e-3
+
+    def _UpdateDamage(self, context, discrete_state):
+        q = self._card_state.Eval(context)
+        height = chain_bend([q[i] for i in self._height_idx])
+        length = chain_bend([s * q[i] for s, i in zip(self._length_sign, self._length_idx)])
+        damaged, max_h, max_l, left_gap, was_in, wall_pen, floor_pen = \
+            context.get_discrete_state(self._damage).get_value()
+        inside, out, wall, floor = self._edge_inside_and_out(self._poses.Eval(context))
+        wall_pen, floor_pen = max(wall_pen, wall), max(floor_pen, floor)
+        was_in = max(was_in, float(inside))
+        # A straight card lifted out on purpose (a backtrack) is not "forced out": Fig. 7's card is bent.
+        left_gap = max(left_gap, float(was_in and out and height > self._forced_out_bend))
+        max_h, max_l = max(max_h, np.degrees(height)), max(max_l, np.degrees(length))
+        damaged = max(damaged, float(left_gap or max(height, length) > self._max_bend))
+        discrete_state.get_mutable_vector(self._damage).set_value(
+            np.array([damaged, max_h, max_l, left_gap, was_in, wall_pen, floor_pen]))
+
+    def _edge_inside_and_out(self, poses):
+        """(edge inside the slot, edge forced out, wall penetration [m], floor penetration [m]), for all
+        sample points of all bottom segments at once."""
+        p_R = np.concatenate([self._in_reader(poses[body_index], pts) for body_index, pts in self._edge_points],
+                             axis=1)
+        x, y, z = p_R
+        edge = self._edge_row
+        over_reader = np.abs(x) < self._half_length
+        y_abs = np.abs(y)
+        inside = bool((over_reader & edge & (y_abs < self._half_gap) & (z < self._depth)).any())
+        out = bool((over_reader & edge & ((z > self._depth + 1e-3) | (y_abs > self._half_gap + 2e-3))
+                    & (z > -1e-3)).any())
+        # Depth inside a wall box = the smallest distance to its faces (side toward the gap, top, outside);
+        # the card's faces are +-t/2 from its mid-plane.
+        depth_in_wall = np.minimum(np.minimum(y_abs + self._half_thickness - self._gap_half, self._depth - z),
+                                   self._half_width - y_abs)
+        wall = float(np.max(np.where(over_reader & (z > 0.0), depth_in_wall, 0.0)))
+        floor = float(np.max(np.where(over_reader & edge, -z, 0.0)))
+        return inside, out, max(wall, 0.0), max(floor, 0.0)
+
+    def _in_reader(self, X_WB, pts):
+        X_RB = self._X_RW @ X_WB
+        return X_RB.rotation().matrix() @ pts + X_RB.translation().reshape(3, 1)
+

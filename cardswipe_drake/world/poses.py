@@ -1,0 +1,126 @@
+"""Where the card should be, and the WAM configuration that puts it there (Drake's InverseKinematics).
+
+Card poses are given in the reader frame R by the card's bottom-edge midpoint (the point the paper's
+experimenter placed at each anchor, Fig. 5) and a yaw-free "seated" orientation: the card's length along
+the slot, its height out of the slot, its stripe facing the reading head.
+"""
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.solvers import Solve
+from pydrake.trajectories import PiecewisePolynomial
+
+
+_SEED_NUDGES = (0.0, 0.02, -0.02, 0.05 * np.array([1, -1, 1, -1, 1, -1, 1]))  # rad, added to the arm's seed
+
+
+class IkError(RuntimeError):
+    """No joint configuration reaches the requested card pose."""
+
+
+def R_ReaderCard(head_wall: int, held_flipped: bool = False) -> RotationMatrix:
+    """Orientation of the card frame C in R for a card whose stripe faces the head (y_C toward the head
+    wall), length along x_R and height along z_R. A card held flipped in the hand ends up turned about z."""
+    R = RotationMatrix() if head_wall > 0 else RotationMatrix.MakeZRotation(np.pi)
+    return R @ RotationMatrix.MakeZRotation(np.pi) if held_flipped else R
+
+
+def card_pose_in_world(station, p_R_edge, tilt_deg: float = 0.0) -> RigidTransform:
+    """X_WC for a card whose bottom-edge midpoint sits at p_R_edge (in R), seated orientation, optionally
+    rolled by tilt_deg about the slot direction (x_R): the card leaning toward one wall."""
+    s = station.scenario
+    R_RC = RotationMatrix.MakeXRotation(np.radians(tilt_deg)) @ R_ReaderCard(s.reader.head_wall, s.card.held_flipped)
+    return station.workcell.X_WR @ RigidTransform(R_RC, np.asarray(p_R_edge, dtype=float))
+
+
+def solve_card_pose(station, X_WC: RigidTransform, q_seed, position_tolerance=1e-5,
+                    orientation_tolerance=1e-4) -> np.ndarray:
+    """The WAM joint angles that put the card frame at X_WC, the closest solution to q_seed."""
+    plant = station.plant
+    context = plant.CreateDefaultContext()
+    ik = InverseKinematics(plant, context, with_joint_limits=True)
+    card_frame = plant.GetBodyByName("card_top", station.card.instance).body_frame()
+    tol = np.full(3, position_tolerance)
+    ik.AddPositionConstraint(card_frame, np.zeros(3), plant.world_frame(), X_WC.translation() - tol,
+                             X_WC.translation() + tol)
+    ik.AddOrientationConstraint(card_frame, RotationMatrix(), plant.world_frame(), X_WC.rotation(),
+                                orientation_tolerance)
+    q = ik.q()
+    wam_q = _wam_position_indices(station)
+    others = [i for i in range(plant.num_positions()) if i not in wam_q]
+    # The card's hinges stay flat; only the arm moves.
+    for i in others:
+        ik.prog().AddBoundingBoxConstraint(0.0, 0.0, q[i])
+    seed = np.zeros(plant.num_positions())
+    seed[wam_q] = q_seed
+    ik.prog().AddQuadraticErrorCost(np.eye(len(wam_q)), np.asarray(q_seed, dtype=float), q[wam_q])
+    # SNOPT now and then stalls from the seed itself (about 1 in 30 straight inserts' waypoints, measured);
+    # restarting it a little off the seed, the same fixed ways every time, keeps the answer deterministic.
+    for nudge in _SEED_NUDGES:
+        guess = seed.copy()
+        guess[wam_q] += nudge
+        ik.prog().SetInitialGuess(q, guess)
+        result = Solve(ik.prog())
+        if result.is_success():
+            break
+    if not result.is_success():
+        raise IkError(f"no WAM configuration puts the card at p_W = {X_WC.translation()} "
+                      f"(solver {result.get_solver_id().name()})")
+    return result.GetSolution(q)[wam_q]
+
+
+def straight_line_trajectory(station, p_R_start, p_R_end, duration: float, t_start: float, q_seed,
+                             waypoints: int = 25, tilt_deg: float = 0.0) -> PiecewisePolynomial:
+    """A joint trajectory that moves the card's bottom-edge midpoint along a straight line in R with a
+    minimum-jerk timing law (IK at waypoints, cubic spline with zero end velocities)."""
+    return polyline_trajectory(station, [p_R_start, p_R_end], [duration], t_start, q_seed, waypoints, tilt_deg)
+
+
+def polyline_trajectory(station, points_R, durations, t_start: float, q_seed, waypoints: int = 25,
+                        tilt_deg: float = 0.0) -> PiecewisePolynomial:
+    """Straight legs between successive points (in R), each with its own minimum-jerk timing, stitched into one
+    joint trajectory through IK waypoints (each solved from the previous one, so the arm never switches
+    branch)."""
+    from cardswipe_drake.station.motion import min_jerk
+    if len(points_R) != len(durations) + 1:
+        raise ValueError(f"polyline: {len(points_R)} points need {len(points_R) - 1} durations, got {len(durations)}")
+    phases = np.linspace(0.0, 1.0, waypoints)
+    q = np.asarray(q_seed, dtype=float)
+    times, samples = [], []
+    t0 = t_start
+    for leg, duration in enumerate(durations):
+        a, b = np.asarray(points_R[leg], dtype=float), np.asarray(points_R[leg + 1], dtype=float)
+        for k, s in enumerate(phases):
+            if leg > 0 and k == 0:
+                continue  # the previous leg's last knot
+            f = min_jerk(s)[0]
+            q = solve_card_pose(station, card_pose_in_world(station, (1 - f) * a + f * b, tilt_deg), q)
+            times.append(t0 + duration * s)
+            samples.append(q)
+        t0 += duration
+    zero = np.zeros(len(q))
+    return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(np.array(times), np.array(samples).T, zero, zero)
+
+
+def card_edge_in_reader(station, q) -> np.ndarray:
+    """The card's bottom-edge midpoint (the origin of C) in R for WAM angles q, by forward kinematics."""
+    plant = station.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, station.wam, q)
+    X_WC = plant.GetBodyByName("card_top", station.card.instance).body_frame().CalcPoseInWorld(context)
+    return station.workcell.X_WR.inverse() @ X_WC.translation()
+
+
+def straight_edge_path(station, q_from, q_to, duration: float, waypoints: int = 13) -> PiecewisePolynomial:
+    """A move from q_from toward q_to that carries the card's bottom-edge midpoint along the straight line
+    between their edge points (in R), the card seated-upright all the way, with minimum-jerk timing, in time
+    from 0 to duration; its end is q_to's edge point (IK may land a few mrad off q_to in the arm's redundant
+    direction). How inserts and slides move (sequencer.STRAIGHT_PHASES)."""
+    return polyline_trajectory(station, [card_edge_in_reader(station, q_from), card_edge_in_reader(station, q_to)],
+                               [duration], 0.0, q_from, waypoints=waypoints)
+
+
+def _wam_position_indices(station):
+    plant = station.plant
+    return [plant.GetJointByName(f"wam_joint{i}", station.wam).position_start() for i in range(1, 8)]
