@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from cardswipe_drake.experiments import conditions
 from cardswipe_drake.cli_args import HelpFormatter, float_in, int_in, offset_mm
 from cardswipe_drake.outputs import OutputPathError, check_output_file, check_output_folder
 
@@ -302,14 +303,12 @@ def _watch_trials(args):
 
 
 def cmd_experiment(args) -> int:
-    from cardswipe_drake.experiments import runner as experiments
-    return _run_experiments(args, experiments.conditions_for(args.exp, args.condition))
+    return _run_experiments(args, conditions.conditions_for(args.exp, args.condition))
 
 
 def cmd_reproduce(args) -> int:
-    from cardswipe_drake.experiments import runner as experiments
     args.resume = args.resume or False
-    return _run_experiments(args, experiments.all_conditions())
+    return _run_experiments(args, conditions.all_conditions())
 
 
 def _experiment_args(p):
@@ -538,7 +537,7 @@ def cmd_scenario(args) -> int:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from cardswipe_drake.detection.detector import BackgroundModelFileError
-    from cardswipe_drake.experiments.runner import ExperimentError
+    from cardswipe_drake.experiments.conditions import ExperimentError
     from cardswipe_drake.scenario import ScenarioError
     from cardswipe_drake.station.visualization import DiagramOutputError
     try:

@@ -33,7 +33,8 @@ from cardswipe_drake.experiments import runner as experiments  # noqa: E402
 from cardswipe_drake.detection.calibration import calibrate  # noqa: E402
 from cardswipe_drake.runs.preflight import relative_to_folder  # noqa: E402
 from cardswipe_drake.experiments.records import TrialStore  # noqa: E402
-from cardswipe_drake.experiments.report import PAPER_RESULTS, wilson_interval  # noqa: E402
+from cardswipe_drake.experiments.conditions import PAPER_RESULTS  # noqa: E402
+from cardswipe_drake.experiments.report import wilson_interval  # noqa: E402
 from cardswipe_drake.scenario import AnchorsConfig, load_scenario, scenario_to_yaml  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

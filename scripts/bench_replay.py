@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.detection.calibration import calibrate
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
 from cardswipe_drake.runs.trials import make_runner
@@ -34,7 +35,7 @@ def main() -> int:
         fitted, _ = calibrate(scenario, samples=args.calibration_samples, progress=True)
         model = str(fitted.save(work / "background_model.npz"))
     runner = make_runner(scenario_to_yaml(scenario), {"detector_model": model})
-    condition = experiments.conditions_for(1, "detector")[0]
+    condition = conditions_for(1, "detector")[0]
     walls = {"plain": [], "recorded": []}
     sims = {"plain": 0.0, "recorded": 0.0}
     records = {}

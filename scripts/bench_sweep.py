@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from cardswipe_drake.experiments.runner import conditions_for
+from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.experiments.sweep import LocalEngine, grid_points, parse_grid, point_scenarios, run_sweep
 from cardswipe_drake.experiments.sweep_ray import RayEngine
 from cardswipe_drake.experiments.sweep_store import SWEEP_DB_FILENAME

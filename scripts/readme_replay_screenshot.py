@@ -16,6 +16,7 @@ import tempfile
 from pathlib import Path
 
 from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.runs import trials
 from cardswipe_drake.detection.calibration import calibrate
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
@@ -41,7 +42,7 @@ def main() -> int:
         model_path = str(model.save(work / "background_model.npz"))
     trials.watch_live(None, 0.0, args.view)  # only the view: nothing is shown live
     runner = trials.make_runner(scenario_to_yaml(scenario), {"detector_model": model_path})
-    condition = experiments.conditions_for(1, "detector")[0]
+    condition = conditions_for(1, "detector")[0]
     html = work / "trial.html"
     for index in range(args.max_trials):
         seed = experiments.trial_seed(0, condition.key, index)

@@ -20,13 +20,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cardswipe_drake.experiments.conditions import (
+    CONDITIONS, DIRECTION_DOWN, DIRECTION_UP, ExperimentError, all_conditions, condition_by_key, conditions_for)
 from cardswipe_drake.experiments.runner import (
-    CONDITIONS, DIRECTION_DOWN, DIRECTION_UP, ERROR_REASON_PREFIX, ExperimentError, restore_from_csv,
-    all_conditions, condition_by_key, conditions_for, execute_trial, make_models,
-    rebuild_models, replay_path, run_conditions, trial_seed)
+    ERROR_REASON_PREFIX, restore_from_csv, execute_trial, make_models, rebuild_models, replay_path, run_conditions,
+    trial_seed)
 from cardswipe_drake.sequencing.planner import MoveOutcome, SequencePlanner
 from cardswipe_drake.experiments.records import DB_FILENAME, TrialRecord, TrialStore
-from cardswipe_drake.experiments.report import PAPER_RESULTS
+from cardswipe_drake.experiments.conditions import PAPER_RESULTS
 
 FACTORY = f"{__name__}:make_fake_runner"
 KILL_ENV = "CARDSWIPE_TEST_KILL_AT"  # "condition:index": SIGKILL this process inside that trial
@@ -253,7 +254,7 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path):
     killed = tmp_path / "killed"
     script = textwrap.dedent(f"""
         import {__name__} as t
-        from cardswipe_drake.experiments.runner import CONDITIONS
+        from cardswipe_drake.experiments.conditions import CONDITIONS
         t.run({str(killed)!r}, [CONDITIONS["exp1/both"], CONDITIONS["exp2/top-down"]],
               options={options!r})
         print("not killed")
@@ -358,7 +359,7 @@ def test_bad_run_arguments_are_named(tmp_path, change, field):
 def test_a_pool_starts_the_costliest_conditions_first():
     # The measured order of cost in the 100-trial run (README, Results): Exp. 2 without learning ~12 min each,
     # Exp. 2 with learning ~5, Exp. 1 with the detector ~4, the rest ~1.
-    from cardswipe_drake.experiments.runner import all_conditions, expected_cost
+    from cardswipe_drake.experiments.runner import expected_cost
     order = [c.key for c in sorted(all_conditions(), key=expected_cost, reverse=True)]
     assert set(order[:2]) == {"exp2/top-down-no-learning", "exp2/bottom-up-no-learning"}
     assert set(order[2:4]) == {"exp2/top-down", "exp2/bottom-up"}
@@ -394,7 +395,7 @@ def test_a_terminated_pool_run_stops_its_workers_and_resumes(tmp_path):
     options = {"trial_sleep": 0.3}
     script = textwrap.dedent(f"""
         import {__name__} as t
-        from cardswipe_drake.experiments.runner import CONDITIONS
+        from cardswipe_drake.experiments.conditions import CONDITIONS
         t.run({str(out)!r}, [CONDITIONS["exp1/both"], CONDITIONS["exp2/top-down"]], trials=40, workers=2,
               options={options!r})
     """)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.runs import trials
 from cardswipe_drake.station.inspection import VIEWS, bend_colour, view_pose
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
@@ -55,7 +56,7 @@ def _physics(record):
 
 
 def test_drawing_or_watching_a_trial_changes_none_of_its_record_and_watching_paces_it(tmp_path, no_live_watch):
-    condition = experiments.conditions_for(1, "neither")[0]
+    condition = conditions_for(1, "neither")[0]
     index, seed = READ_TRIAL
     yaml = scenario_to_yaml(load_scenario())
 

@@ -16,6 +16,7 @@ from browser import MeshcatBrowser
 from PIL import Image
 
 from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.detection.calibration import calibrate
 from cardswipe_drake.station.inspection import DETECTOR_RED, READ_GREEN, VIEWS
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
@@ -53,7 +54,7 @@ def replays(tmp_path_factory):
     runner = make_runner(scenario_to_yaml(scenario), {"detector_model": model_path})
     out = {}
     for name, index, seed in (READ_TRIAL, ("detector", 0, None)):
-        condition = experiments.conditions_for(1, name)[0]
+        condition = conditions_for(1, name)[0]
         seed = experiments.trial_seed(0, condition.key, index) if seed is None else seed
         html = folder / f"{name}.html"
         record = runner(condition, index, seed, experiments.rebuild_models(condition, []), str(html))

@@ -19,42 +19,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
 import numpy as np  # noqa: E402
 
+from cardswipe_drake.experiments.conditions import (  # noqa: E402
+    EXPERIMENT_TITLES, PAPER_DAMAGE, PAPER_LABELS, PAPER_RESULTS, PAPER_TRIALS, condition_name, split_condition)
 from cardswipe_drake.experiments.records import (  # noqa: E402
     ERROR_REASON_PREFIX, META_MACHINE, META_SCENARIO_YAML, META_VERSIONS, TrialStore)
-
-# Success rates read from Fig. 8 / Fig. 9 and the text of §VI.
-PAPER_RESULTS = {
-    "exp1": {"neither": 0.0, "learning": 0.90, "detector": 0.22, "both": 0.93},
-    "exp2": {"top-down": 0.85, "bottom-up": 0.96, "top-down-no-learning": 0.05,
-             "bottom-up-no-learning": 0.10},
-}
-# 100 trials per condition, except "neither", which was "attempted three times" before the
-# card was bent out of the gap each time.
-PAPER_TRIALS = {
-    "exp1": {"neither": 3, "learning": 100, "detector": 100, "both": 100},
-    "exp2": {"top-down": 100, "bottom-up": 100, "top-down-no-learning": 100,
-             "bottom-up-no-learning": 100},
-}
-# What the paper says of damage (§VI-A): without the detector and without learning the card was bent and forced
-# out of the gap every time; with learning but no detector, several reads came before it was bent out, and then
-# learning kept it in; the detector kept it in the gap. Exp. 2 ran with the detector on throughout.
-PAPER_DAMAGE = {
-    "exp1": {"neither": "every time (3/3)", "learning": "early, then none", "detector": "never",
-             "both": "never"},
-    "exp2": {"top-down": "never", "bottom-up": "never", "top-down-no-learning": "never",
-             "bottom-up-no-learning": "never"},
-}
-PAPER_LABELS = {
-    "exp1": {"neither": "neither", "learning": "learning only", "detector": "detector only",
-             "both": "learning + detector"},
-    "exp2": {"top-down": "top-down", "bottom-up": "bottom-up",
-             "top-down-no-learning": "top-down\nno learning",
-             "bottom-up-no-learning": "bottom-up\nno learning"},
-}
-EXPERIMENT_TITLES = {
-    "exp1": "Fig. 8: sliding with the card already in the gap",
-    "exp2": "Fig. 9: start, insert and slide (detector on)",
-}
 
 FIG_EXP1 = "fig8_exp1.png"
 FIG_EXP2 = "fig9_exp2.png"
@@ -92,19 +60,6 @@ def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     low = 0.0 if k == 0 else max(0.0, centre - half_width)
     high = 1.0 if k == n else min(1.0, centre + half_width)
     return low, high
-
-
-def condition_name(experiment: str, key: str) -> str:
-    """The store's name for a paper condition, e.g. ("exp1", "both") -> "exp1/both"."""
-    return f"{experiment}/{key}"
-
-
-def split_condition(condition: str) -> Optional[tuple[str, str]]:
-    """(experiment, key) if `condition` names a paper condition, else None."""
-    experiment, _, key = condition.partition("/")
-    if key in PAPER_RESULTS.get(experiment, {}):
-        return experiment, key
-    return None
 
 
 @dataclass(frozen=True)

@@ -73,15 +73,9 @@ from cardswipe_drake.experiments.records import (
     DB_FILENAME, ERROR_REASON_PREFIX, META_MACHINE, META_SCENARIO_YAML, META_SEEDS, RecordsInputError, TrialRecord,
     TrialStore, to_json,
     run_metadata)
-from cardswipe_drake.experiments.report import (
-    PAPER_LABELS, PAPER_RESULTS, PAPER_TRIALS, REPORT_FILENAME, summarize, wilson_interval,
-    write_report, condition_name)
-
-EXPERIMENTS = (1, 2)
-DIRECTION_DOWN = "down"
-DIRECTION_UP = "up"
-EXP1_PHASES = ("slide",)
-EXP2_PHASES = ("start", "insert", "slide")
+from cardswipe_drake.experiments.conditions import (
+    PAPER_RESULTS, PAPER_TRIALS, Condition, ExperimentError, condition_by_key)
+from cardswipe_drake.experiments.report import REPORT_FILENAME, summarize, wilson_interval, write_report
 
 MAX_REASON_CHARS = 300
 REPLAY_FOLDER = "replays"
@@ -95,93 +89,6 @@ META_SESSIONS = "sessions"
 # runner resolves relative paths in its options (a detector model inside the folder), so a moved or copied run
 # folder still resumes.
 RUN_FOLDER_OPTION = "run_folder"
-
-
-class ExperimentError(ValueError):
-    """An experiment argument, an output folder or a trial runner is not what was expected."""
-
-
-# --- conditions ----------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Condition:
-    """One experimental condition of §VI.
-
-    experiment: 1 (Fig. 8, slide from inside the gap) or 2 (Fig. 9, whole sequence).
-    name: the paper key within the experiment, e.g. "both" or "top-down-no-learning".
-    learning: the phases pick destinations with their k-NN models (else uniformly at random).
-    detector: the constraint detector stops constrained moves (else only damage stops them).
-    direction: DIRECTION_DOWN (top-down slide) or DIRECTION_UP (bottom-up slide).
-    phases: the planner's phase names, in order.
-    """
-
-    experiment: int
-    name: str
-    learning: bool
-    detector: bool
-    direction: str
-    phases: tuple
-
-    @property
-    def key(self) -> str:
-        """The store's and the report's name, e.g. "exp1/both"."""
-        return condition_name(f"exp{self.experiment}", self.name)
-
-    @property
-    def label(self) -> str:
-        """The paper's figure label, on one line."""
-        return PAPER_LABELS[f"exp{self.experiment}"][self.name].replace("\n", " ")
-
-    def to_dict(self) -> dict:
-        return {"key": self.key, "experiment": self.experiment, "name": self.name,
-                "learning": self.learning, "detector": self.detector,
-                "direction": self.direction, "phases": list(self.phases)}
-
-
-def _exp1(name: str, learning: bool, detector: bool) -> Condition:
-    return Condition(1, name, learning, detector, DIRECTION_DOWN, EXP1_PHASES)
-
-
-def _exp2(name: str, learning: bool, direction: str) -> Condition:
-    return Condition(2, name, learning, True, direction, EXP2_PHASES)
-
-
-CONDITIONS: dict[str, Condition] = {c.key: c for c in (
-    _exp1("neither", learning=False, detector=False),
-    _exp1("learning", learning=True, detector=False),
-    _exp1("detector", learning=False, detector=True),
-    _exp1("both", learning=True, detector=True),
-    _exp2("top-down", learning=True, direction=DIRECTION_DOWN),
-    _exp2("bottom-up", learning=True, direction=DIRECTION_UP),
-    _exp2("top-down-no-learning", learning=False, direction=DIRECTION_DOWN),
-    _exp2("bottom-up-no-learning", learning=False, direction=DIRECTION_UP),
-)}
-
-
-def all_conditions() -> list[Condition]:
-    """Every condition of both experiments, in the paper's order (what `reproduce` runs)."""
-    return list(CONDITIONS.values())
-
-
-def conditions_for(experiment: int, name: Optional[str] = None) -> list[Condition]:
-    """The conditions of experiment 1 or 2, or just the one called `name`."""
-    if isinstance(experiment, bool) or experiment not in EXPERIMENTS:
-        raise ExperimentError(f"experiment: expected 1 or 2, got {experiment!r}")
-    selected = [c for c in CONDITIONS.values() if c.experiment == experiment]
-    if name is None:
-        return selected
-    matching = [c for c in selected if c.name == name]
-    if not matching:
-        raise ExperimentError(
-            f"condition: experiment {experiment} has no condition {name!r}; expected one of "
-            f"{[c.name for c in selected]}")
-    return matching
-
-
-def condition_by_key(key: str) -> Condition:
-    """The condition called e.g. "exp2/bottom-up"."""
-    if key not in CONDITIONS:
-        raise ExperimentError(f"condition: unknown key {key!r}; expected one of {list(CONDITIONS)}")
-    return CONDITIONS[key]
 
 
 # --- seeds and memory ----------------------------------------------------------------------------

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.detection.calibration import calibrate
 from cardswipe_drake.scenario import load_scenario
 from cardswipe_drake.experiments.sweep import (
@@ -60,7 +61,7 @@ def _engine(args):
 
 def run_sweep_command(args) -> int:
     names = args.condition or [None]
-    conditions = [c for name in names for c in experiments.conditions_for(args.exp, name)]
+    conditions = [c for name in names for c in conditions_for(args.exp, name)]
     points = _points(args)
     scenarios = point_scenarios(points, args.scenario, args.overrides)
     seed = load_scenario(args.scenario, args.overrides).seed if args.seed is None else args.seed

@@ -22,7 +22,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
 import numpy as np  # noqa: E402
 
-from cardswipe_drake.experiments.report import PAPER_RESULTS, split_condition, wilson_interval  # noqa: E402
+from cardswipe_drake.experiments.conditions import PAPER_RESULTS, split_condition  # noqa: E402
+from cardswipe_drake.experiments.report import wilson_interval  # noqa: E402
 from cardswipe_drake.experiments.sweep_store import SWEEP_DB_FILENAME, SweepStore  # noqa: E402
 
 SWEEP_REPORT_FILENAME = "sweep_report.md"

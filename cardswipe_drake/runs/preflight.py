@@ -7,7 +7,8 @@ from typing import Optional, Sequence
 
 from cardswipe_drake.sequencing.anchors import compute_anchors
 from cardswipe_drake.detection.detector import BackgroundModel
-from cardswipe_drake.experiments.runner import Condition, ExperimentError, check_store
+from cardswipe_drake.experiments.conditions import Condition, ExperimentError
+from cardswipe_drake.experiments.runner import check_store
 from cardswipe_drake.outputs import check_output_folder
 from cardswipe_drake.world.poses import IkError
 from cardswipe_drake.scenario import Scenario
