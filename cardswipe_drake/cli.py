@@ -12,6 +12,8 @@ import yaml
 
 from cardswipe_drake.experiments import conditions
 from cardswipe_drake.cli_args import HelpFormatter, float_in, int_in, offset_mm
+from cardswipe_drake.scenario import with_station
+from cardswipe_drake.station.sensing import SIGNAL_PORTS
 from cardswipe_drake.outputs import OutputPathError, check_output_file, check_output_folder
 
 from cardswipe_drake.experiments.sweep_cli import add_sweep_parser
@@ -101,7 +103,7 @@ def cmd_simulate(args) -> int:
     _check_record(args)
     rate = _realtime_rate(args)
     meshcat = _meshcat(args)
-    station = build_station(scenario, meshcat=meshcat, detector=_load_detector(args.detector), view=args.view)
+    station = build_station(with_station(scenario, view=args.view), meshcat=meshcat, detector=_load_detector(args.detector))
     plan = plan_motion(station, args.motion, duration=args.duration)
     summary = run_plan(station, plan, progress=not args.json, record_html=args.record, realtime_rate=rate)
     summary["motion"] = args.motion
@@ -123,7 +125,7 @@ def cmd_swipe(args) -> int:
     _check_record(args)
     rate = _realtime_rate(args)
     meshcat = _meshcat(args)
-    station = build_station(scenario, meshcat=meshcat, detector=detector, view=args.view)
+    station = build_station(with_station(scenario, view=args.view), meshcat=meshcat, detector=detector)
     summary = swipe(station, request, progress=not args.json, record_html=args.record, realtime_rate=rate)
     if args.record:
         summary["record"] = str(Path(args.record).resolve())
@@ -193,14 +195,14 @@ def cmd_plot(args) -> int:
 def _detection_event(model, args):
     from cardswipe_drake.runs.simulation import plan_motion, run_plan
     from cardswipe_drake.station.build import build_station
-    station = build_station(_load(args), detector=model, detector_signal=model.signal)
+    station = build_station(_load(args), detector=model)
     context = None
     plan = plan_motion(station, "press-wall")
     from cardswipe_drake.runs.simulation import make_simulator
     simulator = make_simulator(station, plan.q_initial)
     run_plan(station, plan, simulator=simulator)
     logs = station.logs(simulator.get_context())
-    signal = logs["measured_torque" if model.signal == "measured" else "external_torque_estimate"]
+    signal = logs[SIGNAL_PORTS[model.signal]]
     flags = model.classify(signal)
     return signal[int(np.argmax(flags))] if flags.any() else None
 
@@ -353,7 +355,7 @@ def cmd_diagram(args) -> int:
 
 
 def cmd_view(args) -> int:
-    from cardswipe_drake.station.visualization import view_with_sliders
+    from cardswipe_drake.station.sliders import view_with_sliders
     view_with_sliders(_load(args), view=args.view)
     return 0
 

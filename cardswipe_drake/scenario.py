@@ -21,6 +21,8 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from cardswipe_drake.scenario_fields import FIELD_SPECS, FieldError, check_fields, check_value, describe_keys
 
 CARD_THICKNESS_ISO = 0.76e-3
+# ISO/IEC 7811: track 2's centre line 5.664 + 1.5 * 2.794 mm above the card's bottom edge; the head sits there.
+ISO_TRACK2_HEIGHT = 9.855e-3
 
 
 class ScenarioError(ValueError):
@@ -74,7 +76,7 @@ class ReaderConfig:
     gap: float = 1.2e-3  # m, slot width; must exceed the card's thickness
     depth: float = 0.018  # m, slot floor to top face
     head_wall: int = 1  # the head sits in the wall at y_R = head_wall * gap / 2
-    head_height: float = 9.855e-3  # m above the slot floor: track 2 of a seated card
+    head_height: float = ISO_TRACK2_HEIGHT  # m above the slot floor: track 2 of a seated card
     head_window: float = 1.4e-3  # m, half-height of the head's active window
     max_stripe_gap: float = 0.35e-3  # m, stripe farther than this from the head loses the signal
     speed_min: float = 0.076  # m/s (3 in/s, ID TECH MiniMag)
@@ -190,7 +192,25 @@ def check_geometry(g: "AnchorsConfig") -> "AnchorsConfig":
 
 
 @dc.dataclass
+class StationConfig:
+    """Which systems the station holds beside the plant, the controller and the sensing (as Drake's hardware_sim
+    scenario lists its drivers). The detector joins when a background model is given to build_station."""
+
+    oracle: bool = True  # the task's success oracle (the card reader)
+    sequencer: bool = False  # the k-NN sequencer drives the moves (otherwise the diagram's move_command input)
+    # Contact statistics: only observers read them, and the monitor's Python loop over the contact surfaces
+    # costs about an eighth of a step (scripts/bench_trial.py), so the experiment runner leaves it out.
+    contact_monitor: bool = True
+    contact_visualization: bool = True  # contact forces in Meshcat (with a Meshcat only)
+    inspection: bool = True  # the TrialInspector's camera and overlays in Meshcat (with a Meshcat only)
+    view: str = "reader"  # the inspector's camera: "reader" or "slot"
+
+
+@dc.dataclass
 class Scenario:
+    # The task (tasks/__init__.py TASKS, `cardswipe tasks`); each task owns its sections (card-swipe: card,
+    # reader, anchors, damage).
+    task: str = "card-swipe"
     time_step: float = 0.002  # s, the WAM's 500 Hz
     discrete_contact_approximation: str = "sap"
     contact_model: str = "hydroelastic_with_fallback"
@@ -205,11 +225,17 @@ class Scenario:
     detector: DetectorConfig = dc.field(default_factory=DetectorConfig)
     sequencer: SequencerConfig = dc.field(default_factory=SequencerConfig)
     anchors: AnchorsConfig = dc.field(default_factory=AnchorsConfig)
+    station: StationConfig = dc.field(default_factory=StationConfig)
 
 
 # The classes whose source holds the fields' comments (`cardswipe scenario keys`).
 _SECTION_CLASSES = (Scenario, CardConfig, ReaderConfig, ControllerConfig, SensingConfig, DamageConfig,
-                    DetectorConfig, MoveDurations, SequencerConfig, AnchorsConfig)
+                    DetectorConfig, MoveDurations, SequencerConfig, AnchorsConfig, StationConfig)
+
+
+def with_station(scenario: Scenario, **settings) -> Scenario:
+    """A copy of `scenario` whose `station` section has `settings` changed (e.g. sequencer=True)."""
+    return dc.replace(scenario, station=dc.replace(scenario.station, **settings))
 
 
 def default_scenario_path() -> Path:

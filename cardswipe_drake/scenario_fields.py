@@ -87,6 +87,7 @@ def _gains(unit: str) -> FieldSpec:
 
 # Every leaf of the Scenario tree, by dotted key. test_scenario checks that the two stay in step.
 FIELD_SPECS = {
+    "task": FieldSpec(expected="a task's name (`cardswipe tasks` lists them)"),
     "time_step": FieldSpec("s", 1e-4, 0.01, expected="0.0001..0.01 s (the WAM runs at 0.002)"),
     "discrete_contact_approximation": FieldSpec(choices=("sap", "similar", "lagged"),
                                                 expected="one of sap, similar, lagged (tamsi is deprecated)"),
@@ -136,6 +137,12 @@ FIELD_SPECS = {
     "detector.delta": FieldSpec("1/(N m)", high=1e6, **_STRICTLY_POSITIVE),
     "detector.components": FieldSpec("", 1, 7, integer=True),
     "detector.signal": FieldSpec(choices=("measured", "residual")),
+    "station.oracle": FieldSpec(choices=(False, True), expected="true or false"),
+    "station.sequencer": FieldSpec(choices=(False, True), expected="true or false"),
+    "station.contact_monitor": FieldSpec(choices=(False, True), expected="true or false"),
+    "station.contact_visualization": FieldSpec(choices=(False, True), expected="true or false"),
+    "station.inspection": FieldSpec(choices=(False, True), expected="true or false"),
+    "station.view": FieldSpec(choices=("reader", "slot")),
     "sequencer.move_duration.start": FieldSpec("s", high=60.0, **_STRICTLY_POSITIVE),
     "sequencer.move_duration.insert": FieldSpec("s", high=60.0, **_STRICTLY_POSITIVE),
     "sequencer.move_duration.slide": FieldSpec("s", high=60.0, **_STRICTLY_POSITIVE),

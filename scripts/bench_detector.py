@@ -113,7 +113,7 @@ def bench_in_diagram(scenario=None, repeats: int = 3, request=None) -> dict:
     fires (whatever it sees), so both runs simulate the same physics and differ only by the detector's 500 Hz
     update, whose cost does not depend on delta or |S| (a hash lookup). Times are run_plan's simulation wall time
     (planning and building excluded)."""
-    from cardswipe_drake.detection.calibration import SIGNAL_PORTS
+    from cardswipe_drake.station.sensing import SIGNAL_PORTS
     from cardswipe_drake.scenario import load_scenario
     from cardswipe_drake.runs.simulation import SwipeRequest, make_simulator, plan_swipe, run_plan
     from cardswipe_drake.station.build import build_station
@@ -134,7 +134,7 @@ def bench_in_diagram(scenario=None, repeats: int = 3, request=None) -> dict:
     _, logs = swipe_once(plain)  # also warms up the first run's one-off costs
     model = BackgroundModel.fit(logs[SIGNAL_PORTS[config.signal]], delta=1e-9, components=config.components,
                                 signal=config.signal)
-    watched = build_station(scenario, detector=model, detector_signal=config.signal)
+    watched = build_station(scenario, detector=model)
     walls = {"without": [], "with": []}
     for _ in range(repeats):
         for name, station in (("without", plain), ("with", watched)):

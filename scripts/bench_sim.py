@@ -67,12 +67,13 @@ from cardswipe_drake.world.card import add_card
 from cardswipe_drake.detection.detector import BackgroundModel, ConstraintDetector
 from cardswipe_drake.station.monitors import ContactMonitor, DamageMonitor
 from cardswipe_drake.station.motion import JointMoveSource
-from cardswipe_drake.reader.read_model import CardReaderOracle
+from cardswipe_drake.reader.oracle import CardReaderOracle
 from cardswipe_drake.world.robot import add_wam_and_hand
 from cardswipe_drake.scenario import Scenario, apply_override, load_scenario
 from cardswipe_drake.station.sensing import add_torque_sensing
-from cardswipe_drake.station.build import (DAMAGE_PERIOD, _exclude_robot_card_collisions, _set_card_desired_state,
-                                     build_station, make_control_plant)
+from cardswipe_drake.station.build import (_exclude_robot_object_collisions, _hold_object_joints,
+                                         build_station, make_control_plant)
+from cardswipe_drake.tasks.card_swipe import DAMAGE_PERIOD
 from cardswipe_drake.world.workcell import add_workcell
 import cardswipe_drake.runs.simulation as simulation
 
@@ -271,8 +272,8 @@ def build_bench_diagram(scenario: Scenario, plan, variant: Variant = DEFAULT, fr
         card = add_card(plant, scenario.card, plant.GetFrameByName("card_grip", robot.hand))
         workcell = add_workcell(plant, scenario.reader)
     plant.Finalize()
-    _exclude_robot_card_collisions(plant, scene_graph, robot, card)
-    _set_card_desired_state(builder, plant, card)
+    _exclude_robot_object_collisions(plant, scene_graph, robot, card.instance)
+    _hold_object_joints(builder, plant, card.instance)
 
     control_plant = make_control_plant(scenario)
     estimated_in, desired_in, accel_in, torque_out = _add_controller(builder, scenario, control_plant, variant)
@@ -646,8 +647,8 @@ def station_bench(scenario: Scenario, background: BackgroundModel) -> BenchDiagr
     """The real build_station (with the detector), wrapped so that timed_run starts it like make_simulator."""
     station = build_station(scenario, detector=background)
     bench = BenchDiagram(station.diagram, station.plant, station.card, station.workcell, station.wam, scenario,
-                         DEFAULT, station.control_plant, move_source=station.systems["move_source"])
-    bench.oracle, bench.detector = station.systems.get("reader"), station.systems.get("detector")
+                         DEFAULT, station.control_plant, move_source=station.move_source)
+    bench.oracle, bench.detector = (station.oracle.system if station.oracle else None), station.detector
     return bench
 
 

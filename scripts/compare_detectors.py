@@ -96,7 +96,7 @@ def record_free_space_signals(scenario: Scenario, samples: int, seed: int) -> Fr
     moves = calibration_moves(station, rng, count=max(3, int(np.ceil(needed_time / 0.4)) + 3))
     simulator = make_simulator(station, moves[0][0], seed=seed)
     context = simulator.get_mutable_context()
-    source = station.systems["move_source"]
+    source = station.move_source
     source_context = source.GetMyMutableContextFromRoot(context)
     starts = []
     for destination, duration, straight in moves[1:]:
@@ -219,7 +219,7 @@ def trace_case(scenario: Scenario, case: Case, model: Optional[BackgroundModel] 
     q_initial, motion, duration = _plan_of(case, station, resting_ends)
     simulator = make_simulator(station, q_initial)
     context = simulator.get_mutable_context()
-    source = station.systems["move_source"]
+    source = station.move_source
     source_context = source.GetMyMutableContextFromRoot(context)
     plant_context = station.plant.GetMyContextFromRoot(context)
     step = scenario.time_step
@@ -250,7 +250,7 @@ def trace_case(scenario: Scenario, case: Case, model: Optional[BackgroundModel] 
                   force_n=np.append(np.array(forces)[1:], forces[-1])[:len(logs["time"])],
                   first_contact_s=None if np.isnan(contact[2]) else float(contact[2]))
     if model is not None:
-        detector = station.systems["detector"]
+        detector = station.detector
         fired = float(detector.GetOutputPort("first_detection_time").Eval(detector.GetMyContextFromRoot(context))[0])
         trace.detector_time_s = None if np.isnan(fired) else fired
         trace.move_stopped = bool(station.diagram.GetOutputPort("move_status").Eval(context)[3])
@@ -671,10 +671,10 @@ def in_diagram_free_space(scenario: Scenario, model: BackgroundModel, seed: int,
     plan = calibration_moves(station, np.random.default_rng(seed), count=moves + 1)
     simulator = make_simulator(station, plan[0][0], seed=seed)
     context = simulator.get_mutable_context()
-    source = station.systems["move_source"]
+    source = station.move_source
     source_context = source.GetMyMutableContextFromRoot(context)
-    latch = station.systems["detector"].GetOutputPort("constrained")
-    detector_context = station.systems["detector"].GetMyContextFromRoot(context)
+    latch = station.detector.GetOutputPort("constrained")
+    detector_context = station.detector.GetMyContextFromRoot(context)
     stopped = 0
     for destination, duration, straight in plan[1:]:
         start_move(station, context, destination, duration, straight)

@@ -33,7 +33,7 @@ def run(ov, kind):
         q0 = solve_card_pose(st, card_pose_in_world(st, start), WAM_HOME)
         plan = sm.MotionPlan(kind, q0, straight_line_trajectory(st, start, end, 0.5, 0.2, q0), 1.0)
     sim = sm.make_simulator(st, plan.q_initial)
-    ctx = sim.get_mutable_context(); ms = st.systems["move_source"]; ms.SetTrajectory(ms.GetMyMutableContextFromRoot(ctx), plan.trajectory)
+    ctx = sim.get_mutable_context(); ms = st.move_source; ms.SetTrajectory(ms.GetMyMutableContextFromRoot(ctx), plan.trajectory)
     t0=time.time(); sim.AdvanceTo(plan.duration); w=time.time()-t0
     c = st.diagram.GetOutputPort("contact_stats").Eval(ctx); d = st.diagram.GetOutputPort("damage").Eval(ctx)
     return f"{kind}: F {c[1]:6.1f} pen {1e3*max(d[5],d[6]):.2f} bend {d[1]:.0f}/{d[2]:.0f} rtf {plan.duration/w:.1f}"

@@ -17,7 +17,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from cardswipe_drake.experiments.destinations import load_destinations, plot_destination_map
 from cardswipe_drake.experiments.records import META_SCENARIO_YAML, TrialStore
-from cardswipe_drake.scenario import Scenario, validate
+from cardswipe_drake.scenario import Scenario, validate, with_station
 from cardswipe_drake.station.build import build_station
 
 
@@ -32,7 +32,7 @@ def main() -> int:
     with TrialStore(Path(args.run) / "trials.sqlite") as store:
         scenario = yaml_load_typed(schema=Scenario, data=store.get_meta(META_SCENARIO_YAML))
         validate(scenario)
-        station = build_station(scenario, with_contact_monitor=False)
+        station = build_station(with_station(scenario, contact_monitor=False))
         maps = [load_destinations(store, station, c, args.phase) for c in args.condition]
     r, card = scenario.reader, scenario.card
     clearance = r.gap / 2 - card.thickness / 2

@@ -13,12 +13,13 @@ import argparse
 
 import numpy as np
 
-from cardswipe_drake.sequencing.anchors import card_edge_in_reader, compute_anchors
+from cardswipe_drake.sequencing.anchors import compute_anchors
+from cardswipe_drake.world.poses import card_edge_in_reader
 from cardswipe_drake.detection.calibration import calibrate
 from cardswipe_drake.sequencing.learner import sample_candidates
 from cardswipe_drake.world.poses import polyline_trajectory
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.sequencing.sequencer import start_configuration
+from cardswipe_drake.tasks import CARD_SWIPE
 from cardswipe_drake.runs.simulation import MotionPlan, make_simulator, run_plan
 from cardswipe_drake.station.build import build_station
 
@@ -38,7 +39,7 @@ def main():
     model, _ = calibrate(scenario, samples=args.n, progress=False)
     station = build_station(scenario, detector=model)
     anchors = compute_anchors(station, "down")
-    q0 = start_configuration(station, ["slide"], "down", anchors)
+    q0 = CARD_SWIPE.start_configuration(station, ["slide"], "down", anchors)
     p0 = card_edge_in_reader(station, q0)
     duration = scenario.sequencer.move_duration.slide
     destinations = sample_candidates(anchors.phases["slide"], args.slides, np.random.default_rng(0))
@@ -48,14 +49,14 @@ def main():
             station = build_station(scenario, detector=model)
             simulator = make_simulator(station, q0)
             if kind == "joint":
-                moves = station.systems["move_source"]
+                moves = station.move_source
                 moves.SetMove(moves.GetMyMutableContextFromRoot(simulator.get_mutable_context()), q1, duration)
                 plan = MotionPlan(kind, q0, None, duration + 0.3)
             else:
                 trajectory = polyline_trajectory(station, [p0, card_edge_in_reader(station, q1)], [duration], 0.2, q0)
                 plan = MotionPlan(kind, q0, trajectory, 0.2 + duration + 0.3)
             summary = run_plan(station, plan, simulator=simulator)
-            oracle = station.systems["reader"]
+            oracle = station.oracle.system
             stopped += summary["constrained"]
             read += oracle.GetStatus(oracle.GetMyContextFromRoot(simulator.get_context())).read
         print(f"{kind:9s} slides: {stopped}/{len(destinations)} stopped by the detector, {read} read")

@@ -17,8 +17,9 @@ import platform
 import numpy as np
 from sklearn.metrics import roc_auc_score
 
-from cardswipe_drake.detection.calibration import SIGNAL_PORTS, record_free_space
-from cardswipe_drake.scenario import load_scenario
+from cardswipe_drake.detection.calibration import record_free_space
+from cardswipe_drake.station.sensing import SIGNAL_PORTS
+from cardswipe_drake.scenario import load_scenario, with_station
 from cardswipe_drake.runs.simulation import SwipeRequest, make_simulator, plan_motion, plan_swipe, run_plan
 from cardswipe_drake.station.build import build_station
 
@@ -29,7 +30,7 @@ def contact_logs(scenario):
     """Logs of the contact runs, restricted to samples with contact force above 0.5 N."""
     logs = []
     for make in (lambda st: plan_motion(st, "press-wall"), lambda st: plan_swipe(st, SwipeRequest(offset_mm=(4, 0)))):
-        station = build_station(scenario, with_reader_oracle=False)
+        station = build_station(with_station(scenario, oracle=False))
         plan = make(station)
         simulator = make_simulator(station, plan.q_initial)
         run_plan(station, plan, simulator=simulator)

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from pydrake.math import RotationMatrix
 
-from cardswipe_drake.sequencing.anchors import (DIRECTIONS, PHASES, AnchorError, AnchorGeometry, anchor_points_in_world,
-                                     anchor_targets_in_reader, card_edge_in_reader, compute_anchors)
+from cardswipe_drake.sequencing.anchors import DIRECTIONS, PHASES, anchor_points_in_world, anchor_targets_in_reader, compute_anchors
+from cardswipe_drake.world.poses import card_edge_in_reader
 from cardswipe_drake.sequencing.anchors_view import MESHCAT_PREFIX, show_anchors
 from cardswipe_drake.sequencing.learner import sample_candidates
 from cardswipe_drake.world.poses import card_pose_in_world
-from cardswipe_drake.reader.read_model import StripeSpec
-from cardswipe_drake.scenario import ScenarioError, load_scenario
+from cardswipe_drake.reader.stripe import StripeSpec
+from cardswipe_drake.scenario import AnchorError, AnchorsConfig, ScenarioError, load_scenario
 from cardswipe_drake.station.build import build_station
 
 MOVE = np.array([0.0, 0.03, 0.0])  # m, world: the reader moved 3 cm sideways
@@ -53,7 +53,7 @@ def _angle_deg(R_a: RotationMatrix, R_b: RotationMatrix) -> float:
 
 def test_targets_sit_where_the_reader_and_the_card_say(station):
     r = station.scenario.reader
-    g = AnchorGeometry()
+    g = AnchorsConfig()
     stripe = StripeSpec()
     half_card = station.scenario.card.length / 2
     for direction, entry_sign in (("down", 1.0), ("up", -1.0)):
@@ -180,9 +180,9 @@ def test_bad_inputs_are_named(station):
     with pytest.raises(AnchorError, match="direction"):
         compute_anchors(station, "sideways")
     with pytest.raises(AnchorError, match="insert_half_width"):
-        compute_anchors(station, "down", AnchorGeometry(insert_half_width=-1e-3))
+        compute_anchors(station, "down", AnchorsConfig(insert_half_width=-1e-3))
     with pytest.raises(AnchorError, match="slide_z_low"):
-        anchor_targets_in_reader(station.scenario.reader, "down", AnchorGeometry(slide_z_low=0.01, slide_z_high=0.0))
+        anchor_targets_in_reader(station.scenario.reader, "down", AnchorsConfig(slide_z_low=0.01, slide_z_high=0.0))
     with pytest.raises(ScenarioError, match="anchors.insert_z_low"):
         load_scenario(overrides=["anchors.insert_z_low=0.03"])
     with pytest.raises(AnchorError, match="q_seed"):

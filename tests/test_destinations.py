@@ -8,13 +8,13 @@ from cardswipe_drake.experiments.destinations import (DestinationMapError, load_
 from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose
 from cardswipe_drake.experiments.records import DB_FILENAME, TrialRecord, TrialStore
 from cardswipe_drake.world.robot import WAM_HOME
-from cardswipe_drake.scenario import load_scenario
+from cardswipe_drake.scenario import load_scenario, with_station
 from cardswipe_drake.station.build import build_station
 
 
 @pytest.fixture(scope="module")
 def station():
-    return build_station(load_scenario(), with_contact_monitor=False)
+    return build_station(with_station(load_scenario(), contact_monitor=False))
 
 
 def _move(index, kind, phase, q, **flags):

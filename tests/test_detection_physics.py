@@ -27,12 +27,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardswipe_drake.detection.calibration import (PAUSE, SIGNAL_PORTS, calibrate, calibration_moves, mid_air,
-                                         record_free_space, start_move)
+from cardswipe_drake.detection.calibration import PAUSE, calibrate, calibration_moves, record_free_space, start_move
 from cardswipe_drake.detection.detector import BackgroundModel
 from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose
 from cardswipe_drake.world.robot import WAM_HOME
-from cardswipe_drake.scenario import load_scenario
+from cardswipe_drake.scenario import load_scenario, with_station
+from cardswipe_drake.station.sensing import SIGNAL_PORTS
+from cardswipe_drake.tasks import CARD_SWIPE
 from cardswipe_drake.runs.simulation import (SETTLE_TIME, SwipeRequest, advance, make_simulator,
                                         plan_motion, run_plan, slot_path, summarize)
 from cardswipe_drake.station.build import build_station
@@ -69,8 +70,7 @@ INSERT_HOVER = 1.0e-3  # m: the slide starts from the card's edge 1 mm above the
 
 def _slide_into_wall(scenario, model=None, direction: str = "down", across_mm: float = ACROSS_MM):
     """The sequencer's slide move aimed `across_mm` across the gap: (run summary, 500 Hz logs)."""
-    station = build_station(scenario, detector=model, detector_signal=model.signal if model else "measured",
-                            with_reader_oracle=False)
+    station = build_station(with_station(scenario, oracle=False), detector=model)
     start, end = slot_path(scenario, SwipeRequest(direction=direction))
     insert = start + [0.0, 0.0, INSERT_HOVER - start[2]]
     q_insert = solve_card_pose(station, card_pose_in_world(station, insert), WAM_HOME)
@@ -78,7 +78,7 @@ def _slide_into_wall(scenario, model=None, direction: str = "down", across_mm: f
     simulator = make_simulator(station, q_insert)
     context = simulator.get_mutable_context()
     advance(simulator, SETTLE_TIME, station)
-    moves = station.systems["move_source"]
+    moves = station.move_source
     duration = scenario.sequencer.move_duration.slide
     moves.SetMove(moves.GetMyMutableContextFromRoot(context), q_slide, duration)
     end_time = SETTLE_TIME + duration + 0.3
@@ -133,7 +133,7 @@ def test_in_the_diagram_a_slow_press_into_the_head_wall_stops_before_the_card_be
     # reaction (16-50 ms offline with consistent sampling, 48 ms in the diagram today at n = 8000); the bend at the
     # stop is what protects the card (<= 1.5 deg measured; the same press bends it 16.7 deg unstopped). At 8 mm/s
     # the sampling error is small, so this holds today.
-    station = build_station(scenario, detector=model, detector_signal=model.signal, with_reader_oracle=False)
+    station = build_station(with_station(scenario, oracle=False), detector=model)
     summary = run_plan(station, plan_motion(station, "press-wall"))
     assert summary["constrained"] and summary["move_stopped"]
     assert 0.0 <= summary["detection_latency_ms"] <= 60.0, summary["detection_latency_ms"]
@@ -146,12 +146,12 @@ def free_space_moves_with_probe(scenario):
     pca_coordinates are the torque it sampled): (station, the detector's samples, the 500 Hz logs)."""
     signal = scenario.detector.signal
     probe = BackgroundModel(mean=np.zeros(7), components=np.eye(7), cells=[(0,) * 7], delta=1e-9, signal=signal)
-    station = build_station(mid_air(scenario), detector=probe, detector_signal=signal, with_reader_oracle=False)
+    station = build_station(with_station(CARD_SWIPE.mid_air(scenario), oracle=False), detector=probe)
     moves = calibration_moves(station, np.random.default_rng(HELD_OUT_SEED), count=3)
     simulator = make_simulator(station, moves[0][0])
     context = simulator.get_mutable_context()
-    source = station.systems["move_source"]
-    detector = station.systems["detector"]
+    source = station.move_source
+    detector = station.detector
     seen, step, k = [], scenario.time_step, 0
     for destination, duration, straight in moves[1:]:
         start_move(station, context, destination, duration, straight)
@@ -206,7 +206,7 @@ NARROW_ANCHORS = Path(__file__).resolve().parents[1] / "scenarios" / "narrow-anc
 
 
 def _well_aimed_swipe(scenario, model):
-    return swipe(build_station(scenario, detector=model, detector_signal=model.signal), SwipeRequest())
+    return swipe(build_station(scenario, detector=model), SwipeRequest())
 
 
 def test_in_the_diagram_a_well_aimed_swipe_reads_and_is_not_stopped_with_the_narrow_calibration():

@@ -69,7 +69,7 @@ def test_drawing_or_watching_a_trial_changes_none_of_its_record_and_watching_pac
     assert (tmp_path / "trial.html").stat().st_size > 0
     assert _physics(recorded) == _physics(plain)
     station = next(iter(runner._stations.values()))[0]
-    inspector = station.systems["inspector"]
+    inspector = station.inspector
     assert [entry["label"] for entry in inspector.timeline] == ["move 0: slide (attempt 1)"]
     assert [m["phase"] for m in recorded.moves] == [entry["phase"] for entry in inspector.timeline]
     assert [v["verdict"] for v in inspector.verdicts] == [a for a in recorded.extra["reader_attempts"]]
@@ -97,7 +97,7 @@ def test_pressing_the_card_into_a_wall_colours_its_segments_by_their_bend():
         station.plant_context(simulator.get_context())) for name in card.height_hinges}
     h1, h2 = (q[name] for name in card.height_hinges)  # top -> strip1 -> bottom
     limit = np.radians(scenario.damage.max_bend_deg)
-    colours = station.systems["inspector"].segment_colours
+    colours = station.inspector.segment_colours
     # The hinge angles (joint coordinates) against the colours drawn from the bodies' poses.
     assert np.allclose(colours["top"], bend_colour(0.0, limit).rgba, atol=1e-6)
     assert np.allclose(colours["strip1"], bend_colour(abs(h1), limit).rgba, atol=0.02)

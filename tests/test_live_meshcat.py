@@ -11,7 +11,7 @@ from browser import MeshcatBrowser
 
 from cardswipe_drake.station.inspection import view_pose
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.station.visualization import view_with_sliders
+from cardswipe_drake.station.sliders import view_with_sliders
 from cardswipe_drake.world.workcell import reader_pose
 
 CLI = [sys.executable, "-m", "cardswipe_drake.cli"]

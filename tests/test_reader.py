@@ -18,13 +18,15 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
+from cardswipe_drake.reader.oracle import CardReaderOracle, ReaderSegment
 from cardswipe_drake.reader.read_model import (INCOMPLETE, LOST_CONTACT, MISSED_SLOT, REVERSED, STOPPED, TOO_FAST, TOO_SLOW,
-                                    WRONG_ORIENTATION, CardReaderOracle, ReaderSegment, ReaderSpec, ReaderSpecError,
-                                    ReadModel, StripeSpec)
+                                               WRONG_ORIENTATION, ReadModel)
+from cardswipe_drake.reader.stripe import ReaderSpec, ReaderSpecError, StripeSpec
 
 DT = 0.002
 STRIPE = StripeSpec()
-SPEC = ReaderSpec()
+# The oracle tests below put the head in the -y_R wall (the default scenario's is +1; ReadModel has no walls).
+SPEC = ReaderSpec(head_wall=-1)
 A, B = STRIPE.region_start_x, STRIPE.region_end_x  # the encoded region along x_C
 GOOD_GAP = 0.05e-3  # m: the stripe pressed lightly against the head
 OUTSIDE = 40e-3  # m: |u| beyond the encoded region at either end, still on the card (|x_C| < 42.8 mm)
@@ -446,3 +448,30 @@ def test_oracle_connects_to_a_multibody_plants_body_poses():
     poses = plant.get_body_poses_output_port().Eval(plant.GetMyContextFromRoot(context))
     obs = oracle.Observe(poses)
     assert obs.u == pytest.approx(5e-3, abs=1e-9) and obs.in_slot and obs.facing
+
+
+def test_oracle_task_ports_report_a_read_and_why_a_pass_failed():
+    """The Task interface's ports (tasks.base.OracleHandles): success and successes rise with a read, reason is
+    empty; a pass with the stripe facing away leaves success at 0 and says why."""
+    oracle, context = simulate(ScriptedCardPoses(R_RC_GOOD, x0=0.075, speed=-0.3))
+    assert oracle.GetOutputPort("success").Eval(context)[0] == 1.0
+    assert oracle.GetOutputPort("successes").Eval(context)[0] == 1.0
+    assert oracle.GetOutputPort("reason").Eval(context) == ""
+    oracle, context = simulate(ScriptedCardPoses(R_RC_FLIPPED, x0=0.075, speed=-0.3))
+    assert oracle.GetOutputPort("success").Eval(context)[0] == 0.0
+    assert oracle.GetOutputPort("successes").Eval(context)[0] == 0.0
+    assert oracle.GetOutputPort("reason").Eval(context) == WRONG_ORIENTATION
+
+
+def test_specs_take_their_defaults_from_the_scenario():
+    """One source of truth: the stripe's and the reader's defaults are the default scenario's, and from_config
+    follows a changed scenario (a thicker card, another wall, another period)."""
+    from cardswipe_drake.scenario import CardConfig, ReaderConfig
+    assert ReaderSpec().head_wall == ReaderConfig().head_wall
+    assert ReaderSpec().head_height == ReaderConfig().head_height == StripeSpec().track_z
+    assert StripeSpec().message == CardConfig().track_data
+    card = CardConfig(thickness=1.0e-3, length=0.1)
+    stripe = StripeSpec.from_config(card)
+    assert stripe.face_y == pytest.approx(0.5e-3) and stripe.region_end_x == pytest.approx(0.05 - 6.9e-3)
+    spec = ReaderSpec.from_config(ReaderConfig(head_wall=-1), period=0.001)
+    assert spec.head_wall == -1 and spec.period == 0.001

@@ -10,8 +10,9 @@ from cardswipe_drake.sequencing.anchors import compute_anchors
 from cardswipe_drake.detection.detector import BackgroundModel
 from cardswipe_drake.sequencing.learner import make_phase_models
 from cardswipe_drake.sequencing.planner import SequencePlanner
-from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
-from cardswipe_drake.sequencing.sequencer import run_sequence, start_configuration
+from cardswipe_drake.scenario import load_scenario, scenario_to_yaml, with_station
+from cardswipe_drake.runs.sequence import run_sequence
+from cardswipe_drake.tasks import CARD_SWIPE
 from cardswipe_drake.station.build import build_station
 
 
@@ -24,10 +25,10 @@ def _always_constrained_model():
 
 def test_a_detector_that_always_fires_stops_every_phase_move_and_the_robot_backtracks():
     scenario = load_scenario(overrides=["sequencer.max_moves=3"])
-    station = build_station(scenario, detector=_always_constrained_model(), with_sequencer=True)
+    station = build_station(with_station(scenario, sequencer=True), detector=_always_constrained_model())
     anchors = compute_anchors(station, "down")
     phases = ["start", "insert", "slide"]
-    q_start = start_configuration(station, phases, "down", anchors)
+    q_start = CARD_SWIPE.start_configuration(station, phases, "down", anchors)
     planner = SequencePlanner(phases, {p: anchors.phases[p] for p in phases}, q_start, learning=True, rng_seed=3,
                               max_attempts=3, models=make_phase_models(phases, True))
     run = run_sequence(station, planner, q_start)
@@ -86,11 +87,10 @@ def test_inserts_and_slides_move_the_card_edge_along_a_straight_line(phases, pha
     """In mid-air (nothing to push it off its path) the sequencer's insert and slide keep the card's edge on the
     chord from its start to its destination; one joint-space move would arc it 1-3 mm off (a slide into the slot
     floor, an insert across the gap's mouth)."""
-    from cardswipe_drake.detection.calibration import mid_air
     from cardswipe_drake.world.poses import card_edge_in_reader
-    station = build_station(mid_air(load_scenario()), with_sequencer=True)
+    station = build_station(with_station(CARD_SWIPE.mid_air(load_scenario()), sequencer=True))
     anchors = compute_anchors(station, "down")
-    q_start = start_configuration(station, phases, "down", anchors)
+    q_start = CARD_SWIPE.start_configuration(station, phases, "down", anchors)
     index = phases.index(phase)
     planner = SequencePlanner(phases, {p: anchors.phases[p] for p in phases}, q_start, learning=False, rng_seed=4,
                               max_attempts=index + 1, models=make_phase_models(phases, False))
@@ -122,14 +122,14 @@ def test_a_whole_sequence_aimed_at_the_gap_inserts_slides_and_reads(direction):
     from cardswipe_drake.detection.calibration import calibrate
     scenario = load_scenario()
     model, _ = calibrate(scenario, samples=8000, progress=False)
-    station = build_station(scenario, detector=model, with_sequencer=True)
+    station = build_station(with_station(scenario, sequencer=True), detector=model)
     anchors = compute_anchors(station, direction)
     r = scenario.reader
     entry = (1.0 if direction == "down" else -1.0) * (r.body_length / 2 + scenario.anchors.end_offset)
     points = {"start": [entry, 0.0, 0.11], "insert": [entry, 0.0, 0.5e-3], "slide": [-entry, 0.0, 0.5e-3]}
     phases = ["start", "insert", "slide"]
     regions = {p: _aimed_region(station, points[p], anchors.phases[p][0]) for p in phases}
-    q_start = start_configuration(station, phases, direction, anchors)
+    q_start = CARD_SWIPE.start_configuration(station, phases, direction, anchors)
     planner = SequencePlanner(phases, regions, q_start, learning=False, rng_seed=0, max_attempts=3,
                               models=make_phase_models(phases, False))
     run = run_sequence(station, planner, q_start)
@@ -145,12 +145,12 @@ def test_a_damaged_trial_fails_and_the_next_trial_starts_from_a_fresh_flat_card(
     The next trial on the same station (as a pool worker runs them) starts from a fresh, flat card, so a slide
     aimed along the gap's centre line reads."""
     scenario = load_scenario()
-    station = build_station(scenario, with_sequencer=True, with_contact_monitor=False)
+    station = build_station(with_station(scenario, sequencer=True, contact_monitor=False))
     anchors = compute_anchors(station, "down")
     r = scenario.reader
     exit_x = -(r.body_length / 2 + scenario.anchors.end_offset)
     phases = ["slide"]
-    q_start = start_configuration(station, phases, "down", anchors)
+    q_start = CARD_SWIPE.start_configuration(station, phases, "down", anchors)
 
     def run(p_R):
         region = {"slide": _aimed_region(station, p_R, anchors.phases["slide"][0])}

@@ -14,11 +14,14 @@ import numpy as np
 from tqdm import tqdm
 
 from cardswipe_drake.detection.detector import BackgroundModel
-from cardswipe_drake.scenario import Scenario, apply_override, scenario_to_yaml
 from cardswipe_drake.runs.simulation import make_simulator
+from cardswipe_drake.scenario import Scenario, scenario_to_yaml, with_station
+from cardswipe_drake.sequencing.learner import sample_candidates
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.station.sensing import SIGNAL_PORTS
+from cardswipe_drake.tasks import get_task
 
 PAPER_SAMPLES = 37790  # 75.58 s at 500 Hz
-SIGNAL_PORTS = {"measured": "measured_torque", "residual": "external_torque_estimate"}
 
 
 @dc.dataclass
@@ -31,10 +34,6 @@ class CalibrationRun:
     scenario: Scenario
 
 
-def mid_air(scenario: Scenario) -> Scenario:
-    return apply_override(scenario, "reader.present=false")
-
-
 def calibration_moves(station, rng: np.random.Generator, count: int):
     """`count` (destination, duration, straight) moves of the sequencer's own kinds (an insert and a slide, and
     the returns that undo them, run along the straight line of the card's edge, as KnnSequencer moves them),
@@ -42,16 +41,15 @@ def calibration_moves(station, rng: np.random.Generator, count: int):
     from the Exp. 2 start configuration through a start, an insert and a slide destination (each drawn from
     its anchors' region), the returns the sequencer makes after a failure (slide -> insert -> start), back to
     the start configuration; and the Exp. 1 slide from the top of the gap and back."""
-    from cardswipe_drake.sequencing.anchors import compute_anchors
-    from cardswipe_drake.sequencing.learner import sample_candidates
-    from cardswipe_drake.sequencing.sequencer import STRAIGHT_PHASES, start_configuration
+    task = station.task
     d = station.scenario.sequencer.move_duration
-    straight = {phase: phase in STRAIGHT_PHASES for phase in ("start", "insert", "slide")}
+    straight = {phase: phase in task.straight_phases() for phase in ("start", "insert", "slide")}
     moves = []
     directions = ("down", "up")
-    regions = {direction: compute_anchors(station, direction) for direction in directions}
-    homes = {direction: (start_configuration(station, ["start", "insert", "slide"], direction, regions[direction]),
-                         start_configuration(station, ["slide"], direction, regions[direction]))
+    regions = {direction: task.anchors(station, direction) for direction in directions}
+    homes = {direction: (task.start_configuration(station, ["start", "insert", "slide"], direction,
+                                                  regions[direction]),
+                         task.start_configuration(station, ["slide"], direction, regions[direction]))
              for direction in directions}
     cycle = 0
     while len(moves) < count:
@@ -59,7 +57,7 @@ def calibration_moves(station, rng: np.random.Generator, count: int):
         anchors, (exp2_home, exp1_home) = regions[direction], homes[direction]
         start, insert, slide = (sample_candidates(anchors.phases[p], n=1, rng=rng)[0]
                                 for p in ("start", "insert", "slide"))
-        # A move, or the return that undoes it, is straight iff its phase is (sequencer.STRAIGHT_PHASES).
+        # A move, or the return that undoes it, is straight iff its phase is (the task's straight_phases()).
         moves += [(exp2_home, d.start, False), (start, d.start, straight["start"]),
                   (insert, d.insert, straight["insert"]), (slide, d.slide, straight["slide"]),
                   (insert, d.back, straight["slide"]), (start, d.back, straight["insert"]),
@@ -73,14 +71,12 @@ def calibration_moves(station, rng: np.random.Generator, count: int):
 def record_free_space(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: str = "measured",
                       progress: bool = True, seed: Optional[int] = None) -> CalibrationRun:
     """Runs mid-air swipes until `samples` torque vectors of `signal` are logged."""
-    from cardswipe_drake.world.robot import WAM_HOME
-    from cardswipe_drake.station.build import build_station
     if signal not in SIGNAL_PORTS:
         raise ValueError(f"signal {signal!r}: expected one of {sorted(SIGNAL_PORTS)}")
     if samples < 10:
         raise ValueError(f"samples {samples}: expected at least 10 torque vectors")
-    scenario = mid_air(scenario)
-    station = build_station(scenario, with_reader_oracle=False)
+    scenario = get_task(scenario.task).mid_air(scenario)
+    station = build_station(with_station(scenario, oracle=False))
     rng = np.random.default_rng(scenario.seed if seed is None else seed)
     step = scenario.time_step
     needed_time = samples * step
@@ -88,8 +84,6 @@ def record_free_space(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: 
     q0 = moves[0][0]
     simulator = make_simulator(station, q0, seed=seed)
     context = simulator.get_mutable_context()
-    source = station.systems["move_source"]
-    source_context = source.GetMyMutableContextFromRoot(context)
     bar = tqdm(total=samples, unit="sample", desc=f"calibrate ({signal})", disable=not progress, leave=False)
     for destination, duration, straight in moves[1:]:
         if context.get_time() >= needed_time:
@@ -113,12 +107,11 @@ def start_move(station, context, destination, duration: float, straight: bool) -
     """Starts one calibration move on the station's move source (root context), as the sequencer would:
     an insert or a slide (straight) along the straight line of the card's edge, anything else minimum-jerk in
     joint space."""
-    source = station.systems["move_source"]
+    source = station.move_source
     source_context = source.GetMyMutableContextFromRoot(context)
     if straight:
-        from cardswipe_drake.world.poses import straight_edge_path
         q_now = station.plant.GetPositions(station.plant_context(context), station.wam)
-        path = straight_edge_path(station, q_now, destination, duration)
+        path = station.task.straight_path(station, q_now, destination, duration)
         path.shiftRight(context.get_time())
         source.SetTrajectory(source_context, path)
     else:

@@ -83,6 +83,8 @@ class Condition:
     detector: the constraint detector stops constrained moves (else only damage stops them).
     direction: DIRECTION_DOWN (top-down slide) or DIRECTION_UP (bottom-up slide).
     phases: the planner's phase names, in order.
+    target_rate: the success rate the condition should reach: the paper's (Fig. 8 / Fig. 9) for the card task,
+        the task's own otherwise; None if there is none. Not part of a run's identity (not in to_dict).
     """
 
     experiment: int
@@ -91,6 +93,7 @@ class Condition:
     detector: bool
     direction: str
     phases: tuple
+    target_rate: Optional[float] = None
 
     @property
     def key(self) -> str:
@@ -102,16 +105,6 @@ class Condition:
         """The paper's figure label, on one line."""
         return PAPER_LABELS[f"exp{self.experiment}"][self.name].replace("\n", " ")
 
-    @property
-    def paper_rate(self) -> float:
-        """The paper's success rate for this condition (Fig. 8 / Fig. 9), the target beside it."""
-        return PAPER_RESULTS[f"exp{self.experiment}"][self.name]
-
-    @property
-    def paper_trials(self) -> int:
-        """How many trials the paper's rate is of."""
-        return PAPER_TRIALS[f"exp{self.experiment}"][self.name]
-
     def to_dict(self) -> dict:
         return {"key": self.key, "experiment": self.experiment, "name": self.name,
                 "learning": self.learning, "detector": self.detector,
@@ -119,11 +112,11 @@ class Condition:
 
 
 def _exp1(name: str, learning: bool, detector: bool) -> Condition:
-    return Condition(1, name, learning, detector, DIRECTION_DOWN, EXP1_PHASES)
+    return Condition(1, name, learning, detector, DIRECTION_DOWN, EXP1_PHASES, PAPER_RESULTS["exp1"][name])
 
 
 def _exp2(name: str, learning: bool, direction: str) -> Condition:
-    return Condition(2, name, learning, True, direction, EXP2_PHASES)
+    return Condition(2, name, learning, True, direction, EXP2_PHASES, PAPER_RESULTS["exp2"][name])
 
 
 CONDITIONS: dict[str, Condition] = {c.key: c for c in (

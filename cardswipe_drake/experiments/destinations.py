@@ -23,7 +23,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from cardswipe_drake.sequencing.anchors import card_edge_in_reader
+from cardswipe_drake.world.poses import card_edge_in_reader
 from cardswipe_drake.experiments.records import TrialStore
 from cardswipe_drake.scenario import ReaderConfig
 

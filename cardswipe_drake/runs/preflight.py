@@ -5,14 +5,12 @@ with N trials stored as errors and a table of 0/N successes."""
 from pathlib import Path
 from typing import Optional, Sequence
 
-from cardswipe_drake.sequencing.anchors import compute_anchors
 from cardswipe_drake.detection.detector import BackgroundModel
 from cardswipe_drake.experiments.conditions import Condition, ExperimentError
 from cardswipe_drake.experiments.runner import check_store
 from cardswipe_drake.outputs import check_output_folder
 from cardswipe_drake.world.poses import IkError
-from cardswipe_drake.scenario import Scenario
-from cardswipe_drake.sequencing.sequencer import start_configuration
+from cardswipe_drake.scenario import Scenario, with_station
 from cardswipe_drake.station.build import build_station
 
 
@@ -32,12 +30,12 @@ def check_experiment_inputs(scenario: Scenario, conditions: Sequence[Condition],
 def check_anchors_reachable(scenario: Scenario, conditions: Sequence[Condition]) -> None:
     """Solves the anchors and start configurations of every direction and phase list the conditions use, as the
     trials will; an unreachable point raises ExperimentError naming the scenario fields that place it."""
-    station = build_station(scenario, with_reader_oracle=False, with_contact_monitor=False)
+    station = build_station(with_station(scenario, oracle=False, contact_monitor=False))
     for direction in sorted({c.direction for c in conditions}):
         try:
-            anchors = compute_anchors(station, direction)
+            anchors = station.task.anchors(station, direction)
             for phases in sorted({tuple(c.phases) for c in conditions if c.direction == direction}):
-                start_configuration(station, list(phases), direction, anchors)
+                station.task.start_configuration(station, list(phases), direction, anchors)
         except IkError as e:
             r = scenario.reader
             raise ExperimentError(

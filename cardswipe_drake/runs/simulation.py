@@ -151,7 +151,7 @@ def make_simulator(station, q_initial, seed: Optional[int] = None, realtime_rate
     plant_context = station.plant.GetMyMutableContextFromRoot(context)
     station.plant.SetPositions(plant_context, station.wam, q_initial)
     station.plant.SetVelocities(plant_context, station.wam, np.zeros(7))
-    moves = station.systems["move_source"]
+    moves = station.move_source
     moves.ResetTo(moves.GetMyMutableContextFromRoot(context), q_initial)
     # The controller's (unused, ki = 0) integral state is the only continuous state: explicit Euler at the
     # plant's step costs one derivative evaluation per step instead of an error-controlled integrator's three.
@@ -164,14 +164,14 @@ def run_plan(station, plan: MotionPlan, progress: bool = False, record_html: Opt
              simulator: Optional[Simulator] = None, realtime_rate: float = 0.0) -> Dict:
     """Simulates a MotionPlan and returns the run summary (see summarize). `realtime_rate`: see make_simulator
     (used when `simulator` is not given)."""
-    inspector = station.systems.get("inspector")
+    inspector = station.inspector
     if inspector is not None:
         # Before the simulator's initialization, which starts the inspector's drawing.
         q_end = plan.q_initial if plan.trajectory is None else plan.trajectory.value(plan.trajectory.end_time())
         inspector.SetScriptedMove(plan.name, np.asarray(q_end).ravel()[:7])
     simulator = simulator or make_simulator(station, plan.q_initial, realtime_rate=realtime_rate)
     context = simulator.get_mutable_context()
-    moves = station.systems["move_source"]
+    moves = station.move_source
     if plan.trajectory is not None:
         moves.SetTrajectory(moves.GetMyMutableContextFromRoot(context), plan.trajectory)
     from cardswipe_drake.station.visualization import meshcat_recording
@@ -227,8 +227,8 @@ def summarize(station, context, sim_time: float, wall_time: float) -> Dict:
         card_left_gap=bool(damage[3]),
         damaged=bool(damage[0]),
     )
-    if "detector" in station.systems:
-        detector = station.systems["detector"]
+    if station.detector is not None:
+        detector = station.detector
         det_context = detector.GetMyContextFromRoot(context)
         fired = float(detector.GetOutputPort("first_detection_time").Eval(det_context)[0])
         contact = summary["first_contact_time_s"]

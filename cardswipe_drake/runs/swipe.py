@@ -13,13 +13,13 @@ def swipe(station, request: SwipeRequest = SwipeRequest(), progress: bool = Fals
     read, message (None unless read), reason (None on a read, else why the last attempt failed, or
     missed_slot), pass_speed_m_s (min, mean, max of the pass that decided), attempts, constrained
     (None without a detector), damaged and max_bend_deg. `realtime_rate`: see simulation.make_simulator."""
-    if "reader" not in station.systems:
+    if station.oracle is None:
         raise ValueError("swipe: the station was built without the card reader oracle")
     plan = plan_swipe(station, request)
     simulator = make_simulator(station, plan.q_initial, realtime_rate=realtime_rate)
     summary = run_plan(station, plan, progress=progress, record_html=record_html, simulator=simulator)
     context = simulator.get_mutable_context()
-    oracle = station.systems["reader"]
+    oracle = station.oracle.system
     oracle_context = oracle.GetMyMutableContextFromRoot(context)
     oracle.Finish(oracle_context)
     status = oracle.GetStatus(oracle_context)
@@ -36,8 +36,8 @@ def swipe(station, request: SwipeRequest = SwipeRequest(), progress: bool = Fals
                   for a in status.attempts],
         constrained=None,
     )
-    if "detector" in station.systems:
-        detector = station.systems["detector"]
+    if station.detector is not None:
+        detector = station.detector
         det_context = detector.GetMyContextFromRoot(context)
         summary["constrained"] = bool(detector.GetOutputPort("constrained").Eval(det_context)[0])
         first = detector.GetOutputPort("first_detection_time").Eval(det_context)[0]

@@ -18,10 +18,14 @@ from typing import Dict, Optional, Tuple
 
 from pydrake.common.yaml import yaml_load_typed
 
-from cardswipe_drake.experiments.runner import RUN_FOLDER_OPTION
-from cardswipe_drake.sequencing.planner import SequencePlanner
+from cardswipe_drake.detection.detector import BackgroundModel
 from cardswipe_drake.experiments.records import TrialRecord
-from cardswipe_drake.scenario import Scenario, validate
+from cardswipe_drake.experiments.runner import RUN_FOLDER_OPTION
+from cardswipe_drake.runs.sequence import run_sequence
+from cardswipe_drake.scenario import Scenario, validate, with_station
+from cardswipe_drake.sequencing.planner import SequencePlanner
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.station.visualization import start_meshcat
 
 
 _LIVE = {"meshcat": None, "realtime_rate": 0.0, "view": "reader"}
@@ -46,19 +50,16 @@ class PhysicsTrialRunner:
     def _station(self, detector_on: bool, direction: str, record: bool):
         key = (detector_on, direction, record)
         if key not in self._stations:
-            from cardswipe_drake.sequencing.anchors import compute_anchors
-            from cardswipe_drake.sequencing.sequencer import start_configuration
-            from cardswipe_drake.station.build import build_station
             detector = self._background_model() if detector_on else None
             meshcat = self._live["meshcat"]
             if record and meshcat is None:
-                from cardswipe_drake.station.visualization import start_meshcat
                 meshcat = start_meshcat()
-            station = build_station(self._scenario, meshcat=meshcat, detector=detector, with_sequencer=True,
-                                    with_contact_monitor=self._contact_monitor, view=self._live["view"])
-            anchors = compute_anchors(station, direction)
-            if "inspector" in station.systems:
-                station.systems["inspector"].SetAnchors(anchors.points_R)
+            scenario = with_station(self._scenario, sequencer=True, contact_monitor=self._contact_monitor,
+                                    view=self._live["view"])
+            station = build_station(scenario, meshcat=meshcat, detector=detector)
+            anchors = station.task.anchors(station, direction)
+            if station.inspector is not None:
+                station.inspector.SetAnchors(anchors.points_T)
             self._stations[key] = (station, anchors, {})
         return self._stations[key]
 
@@ -66,25 +67,23 @@ class PhysicsTrialRunner:
         if self._detector is None:
             if not self._detector_path:
                 raise ValueError("trial runner: a condition with the detector needs options['detector_model']")
-            from cardswipe_drake.detection.detector import BackgroundModel
             self._detector = BackgroundModel.load(self._detector_path)
         return self._detector
 
     def __call__(self, condition, trial_index: int, seed: int, models, record_html: Optional[str]) -> TrialRecord:
-        from cardswipe_drake.sequencing.sequencer import run_sequence, start_configuration
         station, anchors, starts = self._station(condition.detector, condition.direction, record_html is not None)
         phases = list(condition.phases)
         key = tuple(phases)
         if key not in starts:
-            starts[key] = start_configuration(station, phases, condition.direction, anchors)
+            starts[key] = station.task.start_configuration(station, phases, condition.direction, anchors)
         q_start = starts[key]
         q = self._scenario.sequencer
         planner = SequencePlanner(phases, {p: anchors.phases[p] for p in phases}, q_start, condition.learning,
                                   rng_seed=seed, max_attempts=q.max_moves,
                                   consecutive_next_failures=q.consecutive_next_failures, models=models,
                                   n_candidates=q.candidates)
-        if "inspector" in station.systems:
-            station.systems["inspector"].SetTrialInfo(condition=condition.key, trial=trial_index, seed=seed)
+        if station.inspector is not None:
+            station.inspector.SetTrialInfo(condition=condition.key, trial=trial_index, seed=seed)
         run = run_sequence(station, planner, q_start, record_html=record_html, seed=seed,
                            realtime_rate=self._live["realtime_rate"] if self._live["meshcat"] is not None else 0.0)
         return TrialRecord.from_sequence_result(

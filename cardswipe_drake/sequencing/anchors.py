@@ -11,7 +11,7 @@ that `learner.sample_candidates` samples destinations from.
 The point placed is the card frame C's origin (the middle of the card's bottom edge), its orientation the
 seated one of `poses.card_pose_in_world`: length along the slot, height out of the slot, stripe facing the
 head. Since the card's edge midpoint is also the card's centre along the slot, x_R below is where the card's
-centre is. Offsets are those of `AnchorGeometry` (defaults in brackets); L = reader.body_length (90 mm).
+centre is. Offsets are those of `AnchorsConfig` (defaults in brackets); L = reader.body_length (90 mm).
 
 Top-down slide (``direction="down"``): entry end = the top end (x_R = +L/2), exit end = the bottom end.
 Bottom-up (``"up"``): the mirror image in x_R, the card in the same orientation.
@@ -45,7 +45,7 @@ Why these numbers (the paper's text, §V; the narrow reading of sessions 1-2 is 
     card's edge outside the 1.2 mm gap: on a wall top, on the board, or bent across a wall (Fig. 7's failure).
     What the robot can learn is where in that face the gap is: a 0.76 mm card fits a 1.2 mm gap with
     +-0.22 mm to spare. The insert is a straight line of the edge from the start point
-    (sequencer.STRAIGHT_PHASES); where it crosses the top face depends on both destinations.
+    (tasks.card_swipe.STRAIGHT_PHASES); where it crosses the top face depends on both destinations.
   * x: the card's centre 1 cm OUTSIDE each end. At the insert the card's bottom edge is then in the slot over
     the 33 mm from x_R = 12 mm to the end, and the head (x_R = 0) is 12 mm short of the card's leading corner,
     so the swipe starts before the encoded region (a pass that begins inside it can never read, reader.py).
@@ -64,7 +64,7 @@ from typing import Dict, Optional
 import numpy as np
 from pydrake.geometry import Rgba
 
-from cardswipe_drake.world.poses import IkError, card_pose_in_world, solve_card_pose
+from cardswipe_drake.world.poses import IkError, card_edge_in_reader, card_pose_in_world, solve_card_pose
 from cardswipe_drake.world.robot import WAM_HOME
 from cardswipe_drake.scenario import AnchorError, AnchorsConfig, check_geometry
 
@@ -73,10 +73,9 @@ PHASES = ("start", "insert", "slide")
 PHASE_COLOURS = {"start": Rgba(0.15, 0.45, 0.95, 1.0), "insert": Rgba(0.95, 0.55, 0.1, 1.0),
                  "slide": Rgba(0.15, 0.75, 0.3, 1.0)}
 
-
-# The geometry is the scenario's `anchors` section, so a scenario file or `--set anchors.insert_z_high=...` moves
-# the anchors of the sequencer, the calibration and `cardswipe anchors` alike. Its checks live with the scenario.
-AnchorGeometry = AnchorsConfig
+# The geometry is the scenario's `anchors` section (scenario.AnchorsConfig), so a scenario file or
+# `--set anchors.insert_z_high=...` moves the anchors of the sequencer, the calibration and `cardswipe anchors`
+# alike. Its checks live with the scenario.
 
 
 @dc.dataclass
@@ -91,7 +90,17 @@ class Anchors:
     direction: str
     phases: Dict[str, np.ndarray]
     points_R: Dict[str, np.ndarray]
-    geometry: AnchorGeometry = dc.field(default_factory=AnchorGeometry)  # where they were placed
+    geometry: AnchorsConfig = dc.field(default_factory=AnchorsConfig)  # where they were placed
+
+    @property
+    def variant(self) -> str:
+        """The Task interface's name for the direction (tasks.base.Anchors)."""
+        return self.direction
+
+    @property
+    def points_T(self) -> Dict[str, np.ndarray]:
+        """The Task interface's name for points_R: the card task's target frame T is the reader frame R."""
+        return self.points_R
 
     def to_dict(self) -> dict:
         """JSON-ready: joint angles in rad, points in mm."""
@@ -114,11 +123,11 @@ def _rectangle(centre, axis_a, half_a, axis_b, b_low, b_high) -> np.ndarray:
 
 
 def anchor_targets_in_reader(reader, direction: str = "down",
-                             geometry: Optional[AnchorGeometry] = None) -> Dict[str, np.ndarray]:
+                             geometry: Optional[AnchorsConfig] = None) -> Dict[str, np.ndarray]:
     """phase -> (4, 3) card bottom-edge midpoints in R for `reader` (a scenario.ReaderConfig); no IK.
     `geometry` defaults to the scenario's default `anchors` section."""
     sign = _check_direction(direction)
-    g = check_geometry(AnchorGeometry() if geometry is None else geometry)
+    g = check_geometry(AnchorsConfig() if geometry is None else geometry)
     x, y, z = np.eye(3)
     x_insert = sign * (reader.body_length / 2 + g.end_offset)
     x_slide = -sign * (reader.body_length / 2 + g.end_offset)
@@ -130,7 +139,7 @@ def anchor_targets_in_reader(reader, direction: str = "down",
     return {"start": start, "insert": insert, "slide": slide}
 
 
-def compute_anchors(station, direction: str = "down", geometry: Optional[AnchorGeometry] = None,
+def compute_anchors(station, direction: str = "down", geometry: Optional[AnchorsConfig] = None,
                     q_seed=None) -> Anchors:
     """The twelve anchors for `direction` ("down": top-down slides, "up": bottom-up) on station's reader,
     placed by `geometry` (default: the station scenario's `anchors` section).
@@ -160,13 +169,3 @@ def anchor_points_in_world(anchors: Anchors, station) -> Dict[str, np.ndarray]:
     """phase -> (4, 3) the anchors' card bottom-edge midpoints in the world frame (m)."""
     X_WR = station.workcell.X_WR
     return {phase: (X_WR @ points.T).T for phase, points in anchors.points_R.items()}
-
-
-def card_edge_in_reader(station, q, plant_context=None) -> np.ndarray:
-    """Forward kinematics: the card's bottom-edge midpoint in R for WAM joint angles q (7,) (flat card)."""
-    plant = station.plant
-    context = plant.CreateDefaultContext() if plant_context is None else plant_context
-    plant.SetPositions(context, station.wam, np.asarray(q, dtype=float))
-    edge = plant.GetBodyByName("card_top", station.card.instance).body_frame()
-    p_W = edge.CalcPoseInWorld(context).translation()
-    return station.workcell.X_WR.inverse() @ p_W

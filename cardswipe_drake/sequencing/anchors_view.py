@@ -11,8 +11,8 @@ import numpy as np
 from pydrake.geometry import Sphere
 from pydrake.math import RigidTransform
 
-from cardswipe_drake.sequencing.anchors import PHASE_COLOURS, PHASES, AnchorGeometry, Anchors, anchor_points_in_world, compute_anchors
-from cardswipe_drake.scenario import AnchorError
+from cardswipe_drake.sequencing.anchors import PHASE_COLOURS, PHASES, Anchors, anchor_points_in_world, compute_anchors
+from cardswipe_drake.scenario import AnchorError, AnchorsConfig, with_station
 from cardswipe_drake.station.build import build_station
 from cardswipe_drake.station.visualization import start_meshcat
 
@@ -21,7 +21,7 @@ MESHCAT_PREFIX = "anchors"
 
 
 def show_anchors(scenario, direction: str = "down", meshcat=None, record_html: Optional[str] = None,
-                 hold: float = 0.6, travel: float = 0.6, geometry: Optional[AnchorGeometry] = None) -> Anchors:
+                 hold: float = 0.6, travel: float = 0.6, geometry: Optional[AnchorsConfig] = None) -> Anchors:
     """Shows the anchors in Meshcat: a sphere per anchor at its card-edge point (blue start, orange insert,
     green slide) and a recording of the robot posed at each anchor in turn (start, insert, slide, each in
     corner order; `hold` s at each, `travel` s between). `meshcat` defaults to a new
@@ -30,7 +30,7 @@ def show_anchors(scenario, direction: str = "down", meshcat=None, record_html: O
     if not (hold >= 0 and travel > 0):
         raise AnchorError(f"hold = {hold!r}, travel = {travel!r}: expected hold >= 0 s and travel > 0 s")
     meshcat = start_meshcat() if meshcat is None else meshcat
-    station = build_station(scenario, meshcat=meshcat, inspection=False)  # its own markers and camera
+    station = build_station(with_station(scenario, inspection=False), meshcat=meshcat)  # its own markers and camera
     anchors = compute_anchors(station, direction, geometry)
     for phase, points in anchor_points_in_world(anchors, station).items():
         for i, p_W in enumerate(points):

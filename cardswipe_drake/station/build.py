@@ -19,45 +19,63 @@ import dataclasses as dc
 from typing import Dict, Optional
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
-from pydrake.math import RigidTransform
+from pydrake.geometry import (CollisionFilterDeclaration, GeometrySet, Meshcat, MeshcatVisualizer,
+                              MeshcatVisualizerParams, Role, SceneGraph)
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain, Saturation
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain, Saturation, VectorLogSink
 
-from cardswipe_drake.world.card import CardModel, X_GripCard, add_card, card_mass
+from cardswipe_drake.detection.detector import BackgroundModel, ConstraintDetector
+from cardswipe_drake.reader.stripe import StripeSpec
+from cardswipe_drake.scenario import Scenario, ScenarioError
+from cardswipe_drake.sequencing.sequencer import KnnSequencer
 from cardswipe_drake.station.inspection import TrialInspector
-from cardswipe_drake.station.monitors import ContactMonitor, DamageMonitor
+from cardswipe_drake.station.monitors import ContactMonitor
 from cardswipe_drake.station.motion import JointMoveSource
-from cardswipe_drake.reader.read_model import StripeSpec
+from cardswipe_drake.station.sensing import SIGNAL_PORTS, add_torque_sensing
+from cardswipe_drake.tasks import get_task
+from cardswipe_drake.tasks.base import DamageHandles, OracleHandles, StationParts, Task, TaskModels
+from cardswipe_drake.world.card import X_GripCard, card_mass
 from cardswipe_drake.world.robot import WAM_HOME, add_wam_and_hand
-from cardswipe_drake.scenario import Scenario
-from cardswipe_drake.station.sensing import add_torque_sensing
-from cardswipe_drake.world.workcell import Workcell, add_workcell
-
-
-# The experimenter watching the card needs no 500 Hz: 100 Hz is far faster than a person, and keeps the
-# monitor's geometry off the critical 2 ms path.
-DAMAGE_PERIOD = 0.01
 
 
 @dc.dataclass
 class Station:
+    """The built station: the diagram, its plants, the task's models and a typed handle on every system in it
+    (None where the scenario's `station` section, or the absence of a detector, left it out)."""
+
     diagram: Diagram
     plant: MultibodyPlant
     scene_graph: SceneGraph
     control_plant: MultibodyPlant
     scenario: Scenario
+    task: Task
+    models: TaskModels
     wam: ModelInstanceIndex
     hand: ModelInstanceIndex
-    card: CardModel
-    workcell: Workcell
-    systems: Dict[str, object]  # the Python systems by name: move_source, detector, reader, damage, ...
+    move_source: JointMoveSource
+    damage: DamageHandles
+    loggers: Dict[str, VectorLogSink]  # signal name -> its 500 Hz log (LOGGED_SIGNALS, contact_stats)
+    oracle: Optional[OracleHandles] = None
+    detector: Optional[ConstraintDetector] = None
+    contact_monitor: Optional[ContactMonitor] = None
+    sequencer: Optional[KnnSequencer] = None
+    inspector: Optional[TrialInspector] = None
     meshcat: Optional[Meshcat] = None
+
+    @property
+    def card(self):
+        """The card task's CardModel (tasks.card_swipe.CardSwipeModels.card)."""
+        return self.models.card
+
+    @property
+    def workcell(self):
+        """The card task's Workcell: the reader and its board (tasks.card_swipe.CardSwipeModels.workcell)."""
+        return self.models.workcell
 
     def plant_context(self, root_context):
         return self.plant.GetMyContextFromRoot(root_context)
@@ -65,43 +83,50 @@ class Station:
     def logs(self, root_context) -> Dict[str, np.ndarray]:
         """The 500 Hz logs so far: "time" (n,) and each logged signal as (n, size)."""
         out = {}
-        for name, logger in self.systems["loggers"].items():
+        for name, logger in self.loggers.items():
             log = logger.FindLog(root_context)
             out.setdefault("time", log.sample_times().copy())
             out[name] = log.data().T.copy()
         return out
 
 
+def add_models(plant: MultibodyPlant, scenario: Scenario, parser: Optional[Parser] = None):
+    """The world's models in one place, for the station, the slider viewer and the benchmarks: the WAM and hand,
+    then the task's object and target. Returns (RobotInstances, TaskModels); the plant is not finalized."""
+    parser = Parser(plant) if parser is None else parser
+    robot = add_wam_and_hand(plant, parser)
+    return robot, get_task(scenario.task).add_models(plant, parser, scenario)
+
+
 def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initial=None,
-                  detector=None, detector_signal: Optional[str] = None, with_reader_oracle: bool = True,
-                  with_sequencer: bool = False, contact_visualization: bool = True,
-                  with_contact_monitor: bool = True, inspection: bool = True, view: str = "reader") -> Station:
-    """The paper's setup as a Diagram. `detector`: an optional detector.BackgroundModel; when given, a
-    ConstraintDetector watches `detector_signal` ("measured" or "residual"; default: the signal the model was
-    calibrated on) and stops moves it finds constrained. `with_contact_monitor=False` leaves out the contact
-    statistics (and their port and log), which only observers read: the experiment runner does, since the
-    monitor's Python loop over the contact surfaces costs about an eighth of a step (scripts/bench_trial.py).
-    With a `meshcat`, the contact forces (ContactVisualizer, `contact_visualization`) and an
-    inspection.TrialInspector (`inspection`, framed on the reader from `view`: "reader" or "slot") are drawn
-    too; both only publish, so the physics is that of the same station without them."""
+                  detector: Optional[BackgroundModel] = None) -> Station:
+    """The paper's setup as a Diagram; the scenario's `station` section says which systems are in it.
+    `detector`: an optional detection.detector.BackgroundModel; when given, a ConstraintDetector watches the
+    signal the model was calibrated on (SIGNAL_PORTS) and stops moves it finds constrained. With a `meshcat`,
+    the contact forces (station.contact_visualization) and an inspection.TrialInspector (station.inspection,
+    framed from station.view) are drawn too; both only publish, so the physics is that of the same station
+    without them."""
+    config = scenario.station
+    task = get_task(scenario.task)
+    if config.sequencer and not config.oracle:
+        raise ScenarioError("scenario field station.sequencer = true: expected station.oracle = true too (the "
+                            "sequencer's only success signal)")
     builder = DiagramBuilder()
 
     # Plant and scene graph: 2 ms (the WAM's 500 Hz), SAP, hydroelastic with point-contact fallback.
-    config = MultibodyPlantConfig(time_step=scenario.time_step,
-                                  discrete_contact_approximation=scenario.discrete_contact_approximation,
-                                  contact_model=scenario.contact_model,
-                                  sap_near_rigid_threshold=scenario.sap_near_rigid_threshold)
-    plant, scene_graph = AddMultibodyPlant(config, builder)
+    plant_config = MultibodyPlantConfig(time_step=scenario.time_step,
+                                        discrete_contact_approximation=scenario.discrete_contact_approximation,
+                                        contact_model=scenario.contact_model,
+                                        sap_near_rigid_threshold=scenario.sap_near_rigid_threshold)
+    plant, scene_graph = AddMultibodyPlant(plant_config, builder)
 
-    # Models.
-    parser = Parser(plant)
-    robot = add_wam_and_hand(plant, parser)
-    grip = plant.GetFrameByName("card_grip", robot.hand)
-    card = add_card(plant, scenario.card, grip)
-    workcell = add_workcell(plant, scenario.reader)
+    # Models: the robot, then the task's object (welded in the grasp) and target.
+    robot, models = add_models(plant, scenario)
     plant.Finalize()
-    _exclude_robot_card_collisions(plant, scene_graph, robot, card)
-    _set_card_desired_state(builder, plant, card)
+    _exclude_robot_object_collisions(plant, scene_graph, robot, models.object)
+    _hold_object_joints(builder, plant, models.object)
+    parts = StationParts(plant=plant, scene_graph=scene_graph, scenario=scenario, wam=robot.wam, hand=robot.hand,
+                         models=models)
 
     # Controller: inverse dynamics of the arm, hand and (rigid) card, tracking the move source.
     control_plant = make_control_plant(scenario)
@@ -126,109 +151,94 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     torques = add_torque_sensing(builder, control_plant, commanded, wam_state,
                                  moves.GetOutputPort("desired_acceleration"), scenario.sensing.torque_noise_std,
                                  scenario.time_step)
-    systems = {"move_source": moves}
+    signals = {"measured_torque": torques.measured, "expected_torque": torques.expected,
+               "external_torque_estimate": torques.external}
 
-    # The paper's systems.
+    # The paper's systems: the detector, the task's oracle and damage monitor, the sequencer.
+    det = oracle = contacts = sequencer = inspector = None
     if detector is not None:
-        from cardswipe_drake.detection.detector import ConstraintDetector
-        signal = {"measured": torques.measured, "residual": torques.external}[detector_signal or detector.signal]
         det = builder.AddNamedSystem("constraint_detector", ConstraintDetector(detector, period=scenario.time_step))
-        builder.Connect(signal, det.GetInputPort("torque"))
+        builder.Connect(signals[SIGNAL_PORTS[detector.signal]], det.GetInputPort("torque"))
         builder.Connect(det.GetOutputPort("constrained"), moves.GetInputPort("stop"))
         # The latch clears at every new move: the detector watches the move id (move_status[0]).
         move_id = builder.AddNamedSystem("move_id", MatrixGain(np.array([[1.0, 0.0, 0.0, 0.0]])))
         builder.Connect(moves.GetOutputPort("move_status"), move_id.get_input_port())
         builder.Connect(move_id.get_output_port(), det.GetInputPort("move_index"))
-        systems["detector"] = det
-    if with_reader_oracle:
-        from cardswipe_drake.reader.read_model import CardReaderOracle, ReaderSpec, StripeSpec
-        oracle = builder.AddNamedSystem("card_reader", CardReaderOracle(
-            StripeSpec(message=scenario.card.track_data), ReaderSpec.from_config(scenario.reader),
-            workcell.X_WR, card.segments))
-        builder.Connect(plant.get_body_poses_output_port(), oracle.GetInputPort("body_poses"))
-        systems["reader"] = oracle
-    if with_contact_monitor:
+    if config.oracle:
+        oracle = task.add_oracle(builder, parts)
+    if config.contact_monitor:
         contacts = builder.AddNamedSystem("contact_monitor", ContactMonitor(scenario.time_step))
         builder.Connect(plant.get_contact_results_output_port(), contacts.GetInputPort("contact_results"))
-        systems["contact_monitor"] = contacts
-    damage = builder.AddNamedSystem("damage_monitor", DamageMonitor(card, scenario, workcell.X_WR, plant,
-                                                                    DAMAGE_PERIOD))
-    builder.Connect(plant.get_state_output_port(card.instance), damage.GetInputPort("card_state"))
-    builder.Connect(plant.get_body_poses_output_port(), damage.GetInputPort("body_poses"))
-    systems["damage_monitor"] = damage
-    if with_sequencer:
-        from cardswipe_drake.sequencing.sequencer import KnnSequencer
-        if not with_reader_oracle:
-            raise ValueError("build_station: the sequencer needs the reader oracle (its only success signal)")
-        sequencer = builder.AddNamedSystem("knn_sequencer", KnnSequencer(scenario.sequencer.move_duration))
+    damage = task.add_damage_monitor(builder, parts)
+    if config.sequencer:
+        sequencer = builder.AddNamedSystem("knn_sequencer", KnnSequencer(
+            scenario.sequencer.move_duration, straight_phases=task.straight_phases(),
+            straight_path=lambda q_from, q_to, duration: task.straight_path(parts, q_from, q_to, duration)))
         builder.Connect(moves.GetOutputPort("move_status"), sequencer.GetInputPort("move_status"))
         builder.Connect(wam_state, sequencer.GetInputPort("wam_state"))
-        builder.Connect(oracle.GetOutputPort("status"), sequencer.GetInputPort("reader_status"))
-        builder.Connect(damage.GetOutputPort("damage"), sequencer.GetInputPort("damage"))
-        if detector is not None:
+        builder.Connect(oracle.successes if oracle.successes is not None else oracle.success,
+                        sequencer.GetInputPort("successes"))
+        builder.Connect(damage.damaged, sequencer.GetInputPort("damaged"))
+        if det is not None:
             builder.Connect(det.GetOutputPort("constrained"), sequencer.GetInputPort("constrained"))
         builder.Connect(sequencer.GetOutputPort("move_command"), moves.GetInputPort("move_command"))
         builder.Connect(sequencer.GetOutputPort("path_command"), moves.GetInputPort("path_command"))
-        systems["sequencer"] = sequencer
 
     # Logs at the WAM's 500 Hz (VectorLogSink is C++: almost free).
-    logged = [("measured_torque", torques.measured), ("expected_torque", torques.expected),
-              ("external_torque_estimate", torques.external), ("wam_state", wam_state),
-              ("desired_state", moves.GetOutputPort("desired_state"))]
-    if with_contact_monitor:
-        logged.append(("contact_stats", contacts.GetOutputPort("contact_stats")))
-    systems["loggers"] = {name: LogVectorOutput(port, builder, scenario.time_step) for name, port in logged}
+    logged = dict(signals, wam_state=wam_state, desired_state=moves.GetOutputPort("desired_state"))
+    if contacts is not None:
+        logged["contact_stats"] = contacts.GetOutputPort("contact_stats")
+    loggers = {name: LogVectorOutput(port, builder, scenario.time_step) for name, port in logged.items()}
 
     # Visualisation.
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
                                        MeshcatVisualizerParams(role=Role.kIllustration, prefix="visual"))
-        if contact_visualization:
+        if config.contact_visualization:
             ContactVisualizer.AddToBuilder(builder, plant, meshcat,
                                            ContactVisualizerParams(newtons_per_meter=200.0, prefix="contact"))
-        if inspection:
+        if config.inspection:
             inspector = builder.AddNamedSystem("inspector", TrialInspector(
-                meshcat, plant, card, scenario, workcell.X_WR, workcell.X_WH,
-                StripeSpec(message=scenario.card.track_data), view=view))
+                meshcat, plant, models.card, scenario, models.workcell.X_WR, models.workcell.X_WH,
+                StripeSpec.from_config(scenario.card), view=config.view))
             builder.Connect(plant.get_body_poses_output_port(), inspector.GetInputPort("body_poses"))
-            if detector is not None:
+            if det is not None:
                 builder.Connect(det.GetOutputPort("constrained"), inspector.GetInputPort("constrained"))
                 builder.Connect(det.GetOutputPort("first_detection_time"), inspector.GetInputPort("detection_time"))
-            if with_reader_oracle:
-                builder.Connect(oracle.GetOutputPort("status"), inspector.GetInputPort("reader_status"))
-            if with_sequencer:
+            if oracle is not None:
+                builder.Connect(oracle.system.GetOutputPort("status"), inspector.GetInputPort("reader_status"))
+            if sequencer is not None:
                 builder.Connect(sequencer.GetOutputPort("move_command"), inspector.GetInputPort("move_command"))
-            systems["inspector"] = inspector
 
     # Exported ports, then build.
-    if not with_sequencer:
+    if sequencer is None:
         builder.ExportInput(moves.GetInputPort("move_command"), "move_command")
-    builder.ExportOutput(torques.measured, "measured_torque")
-    builder.ExportOutput(torques.expected, "expected_torque")
-    builder.ExportOutput(torques.external, "external_torque_estimate")
+    for name, port in signals.items():
+        builder.ExportOutput(port, name)
     builder.ExportOutput(wam_state, "wam_state")
     builder.ExportOutput(moves.GetOutputPort("desired_state"), "desired_state")
     builder.ExportOutput(moves.GetOutputPort("move_status"), "move_status")
-    if with_contact_monitor:
+    if contacts is not None:
         builder.ExportOutput(contacts.GetOutputPort("contact_stats"), "contact_stats")
-    builder.ExportOutput(damage.GetOutputPort("damage"), "damage")
+    builder.ExportOutput(damage.system.GetOutputPort("damage"), "damage")
+    builder.ExportOutput(damage.damaged, "damaged")
+    builder.ExportOutput(damage.damage_reason, "damage_reason")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
-    if with_reader_oracle:
-        builder.ExportOutput(oracle.GetOutputPort("read"), "read")
-        builder.ExportOutput(oracle.GetOutputPort("message"), "message")
-        builder.ExportOutput(oracle.GetOutputPort("status"), "reader_status")
-    if detector is not None:
+    if oracle is not None:
+        builder.ExportOutput(oracle.success, "success")
+        builder.ExportOutput(oracle.reason, "reason")
+        builder.ExportOutput(oracle.system.GetOutputPort("read"), "read")
+        builder.ExportOutput(oracle.system.GetOutputPort("message"), "message")
+        builder.ExportOutput(oracle.system.GetOutputPort("status"), "reader_status")
+    if det is not None:
         builder.ExportOutput(det.GetOutputPort("constrained"), "constrained")
     diagram = builder.Build()
     diagram.set_name("cardswipe_station")
-    station = Station(diagram=diagram, plant=plant, scene_graph=scene_graph, control_plant=control_plant,
-                      scenario=scenario, wam=robot.wam, hand=robot.hand, card=card, workcell=workcell,
-                      systems=systems, meshcat=meshcat)
-    if with_sequencer:
-        from cardswipe_drake.world.poses import straight_edge_path
-        sequencer.SetStraightPath(lambda q_from, q_to, duration: straight_edge_path(station, q_from, q_to, duration))
-    return station
+    return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, control_plant=control_plant,
+                   scenario=scenario, task=task, models=models, wam=robot.wam, hand=robot.hand, move_source=moves,
+                   damage=damage, loggers=loggers, oracle=oracle, detector=det, contact_monitor=contacts,
+                   sequencer=sequencer, inspector=inspector, meshcat=meshcat)
 
 
 def make_control_plant(scenario: Scenario) -> MultibodyPlant:
@@ -246,24 +256,22 @@ def make_control_plant(scenario: Scenario) -> MultibodyPlant:
     return plant
 
 
-def _exclude_robot_card_collisions(plant, scene_graph, robot, card):
-    """The arm, hand and card never collide with each other: the card is welded in the grasp, and self
+def _exclude_robot_object_collisions(plant, scene_graph, robot, object_instance):
+    """The arm, hand and held object never collide with each other: the object is welded in the grasp, and self
     collision of the arm is outside this study."""
-    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
     ids = []
-    inspector = scene_graph.model_inspector()
-    for instance in (robot.wam, robot.hand, card.instance):
+    for instance in (robot.wam, robot.hand, object_instance):
         for body_index in plant.GetBodyIndices(instance):
             ids.extend(plant.GetCollisionGeometriesForBody(plant.get_body(body_index)))
     geometry_set = GeometrySet(ids)
     scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(geometry_set))
 
 
-def _set_card_desired_state(builder, plant, card: CardModel):
-    """The hinges' PD set point is the flat card: zero angle, zero rate."""
-    n = plant.num_actuated_dofs(card.instance)
+def _hold_object_joints(builder, plant, object_instance):
+    """The held object's actuated joints (the card's hinges, PD-controlled springs) hold its unstressed shape:
+    set point zero angle, zero rate, and no feed-forward actuation."""
+    n = plant.num_actuated_dofs(object_instance)
     flat = builder.AddNamedSystem("card_flat_shape", ConstantVectorSource(np.zeros(2 * n)))
-    builder.Connect(flat.get_output_port(), plant.get_desired_state_input_port(card.instance))
+    builder.Connect(flat.get_output_port(), plant.get_desired_state_input_port(object_instance))
     zero = builder.AddNamedSystem("card_no_actuation", ConstantVectorSource(np.zeros(n)))
-    builder.Connect(zero.get_output_port(), plant.get_actuation_input_port(card.instance))
-
+    builder.Connect(zero.get_output_port(), plant.get_actuation_input_port(object_instance))

@@ -44,6 +44,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from cardswipe_drake.reader.read_model import ReaderStatus
+from cardswipe_drake.world.card import card_frame
+from cardswipe_drake.reader.stripe import StripeSpec
 
 INSPECT_PREFIX = "/inspect"
 INSPECTION_PERIOD = 0.02  # s: 50 Hz is smooth to a person and costs a trial almost nothing (vs 500 Hz steps)
@@ -230,7 +232,7 @@ class TrialInspector(LeafSystem):
         self.DeclarePeriodicPublishEvent(period, 0.0, self._Publish)
         self._scratch = plant.CreateDefaultContext()  # flat card, for the destination's forward kinematics
         self._wam = plant.GetModelInstanceByName("wam7")
-        self._edge_frame = plant.GetBodyByName("card_top", card.instance).body_frame()
+        self._edge_frame = card_frame(plant, card)
         self._top_index = next(s.body_index for s in card.segments if s.parent == "")
         self._edge_segment = next(s for s in card.segments if s.z_range[0] == 0.0 and s.x_range[0] <= 0.0
                                   <= s.x_range[1])

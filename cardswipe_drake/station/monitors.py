@@ -61,6 +61,9 @@ class DamageMonitor(LeafSystem):
       damage (7): [damaged (0/1, latched), largest height-wise bend [deg], largest length-wise bend [deg],
         card_left_gap (0/1, latched), card_was_in_gap (0/1), deepest penetration of the card's lower strip into
         a slot wall [m], deepest penetration of its bottom edge into the slot floor [m]].
+      damaged (1): damage[0], the task interface's port (tasks.base.DamageHandles).
+      damage_reason (abstract str): "forced_out" (out of the gap, bent), "bent" (beyond damage.max_bend_deg), or
+        "" while the card is undamaged.
     "Forced out of the gap": after the card's bottom edge has been inside the slot, a point of that edge that is
     still over the reader's length sits above the top face (or beyond a wall) while the card is bent height-wise
     by more than damage.forced_out_bend_deg.
@@ -72,6 +75,10 @@ class DamageMonitor(LeafSystem):
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([X_WR]))
         damage = self.DeclareDiscreteState(7)
         self.DeclareStateOutputPort("damage", damage)
+        state_only = {self.discrete_state_ticket(damage)}
+        self.DeclareVectorOutputPort("damaged", 1, self._CalcDamaged, prerequisites_of_calc=state_only)
+        self.DeclareAbstractOutputPort("damage_reason", lambda: AbstractValue.Make(""), self._CalcDamageReason,
+                                       prerequisites_of_calc=state_only)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._UpdateDamage)
         self._damage = damage
         self._max_bend = np.radians(scenario.damage.max_bend_deg)
@@ -121,6 +128,13 @@ class DamageMonitor(LeafSystem):
         damaged = max(damaged, float(left_gap or max(height, length) > self._max_bend))
         discrete_state.get_mutable_vector(self._damage).set_value(
             np.array([damaged, max_h, max_l, left_gap, was_in, wall_pen, floor_pen]))
+
+    def _CalcDamaged(self, context, output):
+        output.SetAtIndex(0, context.get_discrete_state(self._damage).get_value()[0])
+
+    def _CalcDamageReason(self, context, output):
+        damage = context.get_discrete_state(self._damage).get_value()
+        output.set_value("" if damage[0] < 0.5 else ("forced_out" if damage[3] > 0.5 else "bent"))
 
     def _edge_inside_and_out(self, poses):
         """(edge inside the slot, edge forced out, wall penetration [m], floor penetration [m]), for all

@@ -16,6 +16,10 @@ from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Adder, Gain, RandomSource, ZeroOrderHold
 
 
+# The detector's signals by name (scenario detector.signal, BackgroundModel.signal) -> the station's port and log.
+SIGNAL_PORTS = {"measured": "measured_torque", "residual": "external_torque_estimate"}
+
+
 @dc.dataclass(frozen=True)
 class TorqueSignals:
     measured: OutputPort

@@ -204,6 +204,13 @@ def _register_geometry(plant: MultibodyPlant, config: CardConfig, seg: CardSegme
                                      f"{seg.name}_stripe", _STRIPE_BLACK)
 
 
+def card_frame(plant: MultibodyPlant, card: "CardModel"):
+    """Frame C (README, Geometry): origin at the middle of the card's bottom edge, x_C along its length, z_C up
+    its height. It is the body frame of the grasped root segment (the body named "card_top" for its place in
+    the card, though its frame's origin is at the card's bottom edge)."""
+    return plant.GetBodyByName("card_top", card.instance).body_frame()
+
+
 def card_mass(config: CardConfig) -> float:
     return config.density * config.length * config.height * config.thickness
 

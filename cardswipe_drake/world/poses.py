@@ -11,6 +11,9 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import Solve
 from pydrake.trajectories import PiecewisePolynomial
 
+from cardswipe_drake.station.motion import min_jerk
+from cardswipe_drake.world.card import card_frame
+
 
 _SEED_NUDGES = (0.0, 0.02, -0.02, 0.05 * np.array([1, -1, 1, -1, 1, -1, 1]))  # rad, added to the arm's seed
 
@@ -40,11 +43,11 @@ def solve_card_pose(station, X_WC: RigidTransform, q_seed, position_tolerance=1e
     plant = station.plant
     context = plant.CreateDefaultContext()
     ik = InverseKinematics(plant, context, with_joint_limits=True)
-    card_frame = plant.GetBodyByName("card_top", station.card.instance).body_frame()
+    frame_C = card_frame(plant, station.card)
     tol = np.full(3, position_tolerance)
-    ik.AddPositionConstraint(card_frame, np.zeros(3), plant.world_frame(), X_WC.translation() - tol,
+    ik.AddPositionConstraint(frame_C, np.zeros(3), plant.world_frame(), X_WC.translation() - tol,
                              X_WC.translation() + tol)
-    ik.AddOrientationConstraint(card_frame, RotationMatrix(), plant.world_frame(), X_WC.rotation(),
+    ik.AddOrientationConstraint(frame_C, RotationMatrix(), plant.world_frame(), X_WC.rotation(),
                                 orientation_tolerance)
     q = ik.q()
     wam_q = _wam_position_indices(station)
@@ -82,7 +85,6 @@ def polyline_trajectory(station, points_R, durations, t_start: float, q_seed, wa
     """Straight legs between successive points (in R), each with its own minimum-jerk timing, stitched into one
     joint trajectory through IK waypoints (each solved from the previous one, so the arm never switches
     branch)."""
-    from cardswipe_drake.station.motion import min_jerk
     if len(points_R) != len(durations) + 1:
         raise ValueError(f"polyline: {len(points_R)} points need {len(points_R) - 1} durations, got {len(durations)}")
     phases = np.linspace(0.0, 1.0, waypoints)
@@ -103,12 +105,14 @@ def polyline_trajectory(station, points_R, durations, t_start: float, q_seed, wa
     return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(np.array(times), np.array(samples).T, zero, zero)
 
 
-def card_edge_in_reader(station, q) -> np.ndarray:
-    """The card's bottom-edge midpoint (the origin of C) in R for WAM angles q, by forward kinematics."""
+def card_edge_in_reader(station, q, plant_context=None) -> np.ndarray:
+    """The card's bottom-edge midpoint (the origin of C) in R for WAM angles q (7,), by forward kinematics of the
+    flat card (in `plant_context` if given, else a default context). The one edge kinematics: the anchors, the
+    straight paths, the slider viewer and the inspector use it."""
     plant = station.plant
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, station.wam, q)
-    X_WC = plant.GetBodyByName("card_top", station.card.instance).body_frame().CalcPoseInWorld(context)
+    context = plant.CreateDefaultContext() if plant_context is None else plant_context
+    plant.SetPositions(context, station.wam, np.asarray(q, dtype=float))
+    X_WC = card_frame(plant, station.card).CalcPoseInWorld(context)
     return station.workcell.X_WR.inverse() @ X_WC.translation()
 
 
@@ -116,7 +120,7 @@ def straight_edge_path(station, q_from, q_to, duration: float, waypoints: int = 
     """A move from q_from toward q_to that carries the card's bottom-edge midpoint along the straight line
     between their edge points (in R), the card seated-upright all the way, with minimum-jerk timing, in time
     from 0 to duration; its end is q_to's edge point (IK may land a few mrad off q_to in the arm's redundant
-    direction). How inserts and slides move (sequencer.STRAIGHT_PHASES)."""
+    direction). How inserts and slides move (tasks.card_swipe.STRAIGHT_PHASES)."""
     return polyline_trajectory(station, [card_edge_in_reader(station, q_from), card_edge_in_reader(station, q_to)],
                                [duration], 0.0, q_from, waypoints=waypoints)
 

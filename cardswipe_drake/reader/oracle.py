@@ -1,0 +1,331 @@
+"""`CardReaderOracle`: the swipe reader as a 500 Hz Drake system (the card task's success oracle).
+
+It computes the head's observation of the card (reader.read_model.ReadModel.step's arguments) from the card's
+segment body poses and runs the ReadModel once per period. Frames are those of the README's Geometry section:
+card frame C, reader frame R, head frame H.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem, State
+
+from cardswipe_drake.reader.read_model import ReaderStatus, ReadModel
+from cardswipe_drake.reader.stripe import ReaderSpec, StripeSpec, _check
+
+_NAN = float("nan")
+
+
+@dc.dataclass(frozen=True)
+class ReaderSegment:
+    """A card segment as the oracle needs it (card.CardSegment has these fields too)."""
+
+    body_index: int
+    x_range: Tuple[float, float]  # m, in C
+    z_range: Tuple[float, float]  # m, in C
+    p_CBo: Tuple[float, float, float]  # m, the body origin in C (axes parallel to C at zero bend)
+
+
+@dc.dataclass(frozen=True)
+class HeadObservation:
+    """What the head sees at one instant (the ReadModel.step arguments, less time)."""
+
+    u: float
+    stripe_gap: float
+    track_offset: float
+    facing: bool
+    in_slot: bool
+    x_up: float
+
+
+@dc.dataclass(frozen=True)
+class _TrackPiece:
+    body_index: int
+    x_lo: float  # m, the segment's x-extent in its body frame B
+    x_hi: float
+    y_stripe: float  # m, the stripe surface's y in B
+    z_track: float  # m, the track centre line's z in B
+    x_CBo: float  # m, to turn x_B back into x_C
+    z_CBo: float
+
+
+_HINGE_SLACK = 1.0e-3  # m: a bent card opens wedges between segments; the head in one still reads a neighbour
+
+
+class CardReaderOracle(LeafSystem):
+    """The swipe reader as a 500 Hz system: observes the card's segment poses, runs a ReadModel.
+
+    Input ports:
+      body_poses: abstract std::vector<RigidTransform> indexed by BodyIndex (MultibodyPlant's body_poses).
+    Output ports:
+      read: 1-vector, 1.0 once a full pass has read (latched until Reset), else 0.0.
+      message: abstract str, the decoded track data once read, "" before.
+      status: abstract ReaderStatus (read, message, attempts with reason and speed min/mean/max, last_reason,
+        in_pass, speed).
+      success: 1-vector, the task interface's name for `read` (tasks.base.OracleHandles).
+      successes: 1-vector, the number of passes that read so far (the sequencer judges a move by its rise).
+      reason: abstract str, why the latest pass did not read ("" if it read, or before any pass).
+    State: one abstract ReadModel, updated by a periodic unrestricted update every `reader.period` s. The
+    outputs depend on the state only (no direct feedthrough), so `read` can feed back to the sequencer.
+
+    Construction: stripe (StripeSpec), reader (ReaderSpec), X_WR (the reader frame in world), segments (objects
+    with body_index, x_range, z_range, p_CBo in C, m; e.g. card.CardSegment after add_card).
+    The head point is H = (0, head_wall * slot_gap / 2, head_height) in R, y_H = -head_wall * y_R.
+
+    Cost per update: the geometry is plain-float arithmetic on the few bodies that carry the track or the bottom
+    edge (never numpy on the whole pose list). The in-slot test runs first, and a card whose bottom edge is not
+    in the slot skips the head geometry (the ReadModel ignores it then); a card far from the slot is rejected
+    from one body's position and a bound on the card's extent.
+    """
+
+    def __init__(self, stripe: StripeSpec, reader: ReaderSpec, X_WR: RigidTransform, segments: Sequence):
+        super().__init__()
+        self._model_prototype = ReadModel(stripe, reader)
+        self._stripe = stripe
+        self._reader = reader
+        pieces, bottoms, z_lo, z_hi = _precompute_segments(stripe, segments)
+        self._card_z_lo, self._card_z_hi = z_lo, z_hi
+        # Track pieces as float tuples: (body, x_lo, x_hi, y_stripe, z_track, x_CBo, z_CBo).
+        self._pieces = [(p.body_index, float(p.x_lo), float(p.x_hi), float(p.y_stripe), float(p.z_track),
+                         float(p.x_CBo), float(p.z_CBo)) for p in pieces]
+        # Bottom edges: every sample point of a body lies on one line of its frame B, (x, y_B, z_B).
+        self._bottom_edges = [(body, [float(x) for x in P_B[0]], float(P_B[1, 0]), float(P_B[2, 0]))
+                              for body, P_B in bottoms]
+        self._bodies = sorted({p[0] for p in self._pieces} | {b[0] for b in self._bottom_edges})
+        self._anchor, self._anchor_reach = _far_rejection_bound(segments, self._bottom_edges[0][0])
+        X_WR = RigidTransform(X_WR)
+        self._X_RW = _rows(X_WR.inverse())
+        R_WR = X_WR.rotation().matrix()
+        self._p_WH = tuple(X_WR.multiply(np.array([0.0, reader.head_wall * reader.slot_gap / 2,
+                                                   reader.head_height])).tolist())
+        self._y_WH = tuple((R_WR[:, 1] * -reader.head_wall).tolist())
+        self._x_WR = tuple(R_WR[:, 0].tolist())
+        self._slot_half_length = reader.slot_length / 2
+        self._slot_half_gap = reader.slot_gap / 2
+        self._slot_depth = reader.slot_depth
+
+        self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._model_index = self.DeclareAbstractState(AbstractValue.Make(ReadModel(stripe, reader)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(reader.period, 0.0, self._UpdateModel)
+        state_only = {self.abstract_state_ticket(self._model_index)}
+        self.DeclareVectorOutputPort("read", BasicVector(1), self._CalcRead, prerequisites_of_calc=state_only)
+        self.DeclareAbstractOutputPort("message", lambda: AbstractValue.Make(""), self._CalcMessage,
+                                       prerequisites_of_calc=state_only)
+        self.DeclareAbstractOutputPort("status", lambda: AbstractValue.Make(self._model_prototype.status()),
+                                       self._CalcStatus, prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("success", BasicVector(1), self._CalcRead, prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("successes", BasicVector(1), self._CalcSuccesses,
+                                     prerequisites_of_calc=state_only)
+        self.DeclareAbstractOutputPort("reason", lambda: AbstractValue.Make(""), self._CalcReason,
+                                       prerequisites_of_calc=state_only)
+
+    # ------------------------------------------------------------------ public
+    def Reset(self, context: Context) -> None:
+        """Clears the read latch and the attempts (context: this system's context)."""
+        context.get_mutable_abstract_state(self._model_index).set_value(ReadModel(self._stripe, self._reader))
+
+    def Finish(self, context: Context) -> None:
+        """The episode ended at context's time: records missed_slot / incomplete (see ReadModel.finish)."""
+        model = context.get_abstract_state(self._model_index).get_value().__copy__()
+        model.finish(context.get_time())
+        context.get_mutable_abstract_state(self._model_index).set_value(model)
+
+    def GetStatus(self, context: Context) -> ReaderStatus:
+        return self._model(context).status()
+
+    def Observe(self, body_poses: Sequence[RigidTransform]) -> HeadObservation:
+        """The head's view of the card for these body poses (what the periodic update feeds the model; the
+        update skips u, stripe_gap, track_offset, facing and x_up when in_slot is False, as the model does)."""
+        rows = self._body_rows(body_poses)
+        u, gap, offset, facing, x_up = self._observe_stripe(rows)
+        return HeadObservation(u=u, stripe_gap=gap, track_offset=offset, facing=facing,
+                               in_slot=self._card_in_slot(rows), x_up=x_up)
+
+    # ---------------------------------------------------------------- private
+    def _model(self, context: Context) -> ReadModel:
+        return context.get_abstract_state(self._model_index).get_value()
+
+    def _UpdateModel(self, context: Context, state: State) -> EventStatus:
+        rows = self._body_rows_if_near(self._poses_port.Eval(context))
+        in_slot = rows is not None and self._card_in_slot(rows)
+        # Out of the slot the model only notes that the head is not covered: the head geometry is not needed.
+        u, gap, offset, facing, x_up = self._observe_stripe(rows) if in_slot else _NO_OBSERVATION
+        # `state` holds Drake's own copy of the model, so stepping it in place leaves `context` untouched.
+        model = state.get_mutable_abstract_state(self._model_index).get_mutable_value()
+        model.step(context.get_time(), u, gap, offset, facing, in_slot, x_up)
+        return EventStatus.Succeeded()
+
+    def _body_rows(self, poses) -> dict:
+        """{body index: its pose X_WB as three float rows [R | p]} for the bodies the oracle looks at."""
+        return {body: poses[body].GetAsMatrix34().tolist() for body in self._bodies}
+
+    def _body_rows_if_near(self, poses) -> Optional[dict]:
+        """_body_rows, or None when the anchor body is so far from the slot that no point of the card can be in
+        it (the in-slot test would be False)."""
+        m = poses[self._anchor].GetAsMatrix34().tolist()
+        x, y, z = _transform_point(self._X_RW, m[0][3], m[1][3], m[2][3])
+        dx = max(abs(x) - self._slot_half_length, 0.0)
+        dy = max(abs(y) - self._slot_half_gap, 0.0)
+        dz = max(z - self._slot_depth, 0.0)
+        if dx * dx + dy * dy + dz * dz > self._anchor_reach * self._anchor_reach:
+            return None
+        rows = {body: poses[body].GetAsMatrix34().tolist() for body in self._bodies if body != self._anchor}
+        rows[self._anchor] = m
+        return rows
+
+    def _observe_stripe(self, rows) -> Tuple[float, float, float, bool, float]:
+        """(u, stripe_gap, track_offset, facing, x_up) from the piece of track nearest the head along x."""
+        hx, hy, hz = self._p_WH
+        best = None
+        best_outside = best_gap = math.inf
+        for piece in self._pieces:
+            m = rows[piece[0]]
+            dx, dy, dz = hx - m[0][3], hy - m[1][3], hz - m[2][3]
+            x = m[0][0] * dx + m[1][0] * dy + m[2][0] * dz  # p_BH = R_WB^T (p_WH - p_WB)
+            outside = max(piece[1] - x, x - piece[2], 0.0)
+            if outside > _HINGE_SLACK:
+                continue
+            y = m[0][1] * dx + m[1][1] * dy + m[2][1] * dz
+            gap = abs(y - piece[3])
+            if outside < best_outside or (outside == best_outside and gap < best_gap):
+                z = m[0][2] * dx + m[1][2] * dy + m[2][2] * dz
+                best, best_outside, best_gap = (piece, m, x, z), outside, gap
+        if best is None:
+            return _NO_OBSERVATION
+        piece, m, x, z = best
+        if not self._card_z_lo <= z + piece[6] <= self._card_z_hi:
+            return _NO_OBSERVATION
+        yh, xr = self._y_WH, self._x_WR
+        facing = m[0][1] * yh[0] + m[1][1] * yh[1] + m[2][1] * yh[2] < 0.0
+        x_up = m[0][0] * xr[0] + m[1][0] * xr[1] + m[2][0] * xr[2]
+        return x + piece[5], best_gap, z - piece[4], facing, x_up
+
+    def _card_in_slot(self, rows) -> bool:
+        """Some point of the card's bottom edge lies in the slot: within its length, between the walls,
+        below the top face."""
+        half_length, half_gap, depth = self._slot_half_length, self._slot_half_gap, self._slot_depth
+        for body, xs, y_B, z_B in self._bottom_edges:
+            (ax, ay, az), (bx, by, bz) = _edge_line_in_reader(self._X_RW, rows[body], y_B, z_B)
+            # The samples lie on the segment between the end samples: reject a body whose two ends are both
+            # beyond the same face of the slot, without looking at the samples in between.
+            x0, x1 = ax + bx * xs[0], ax + bx * xs[-1]
+            y0, y1 = ay + by * xs[0], ay + by * xs[-1]
+            z0, z1 = az + bz * xs[0], az + bz * xs[-1]
+            if (z0 >= depth and z1 >= depth) or (y0 >= half_gap and y1 >= half_gap) or \
+                    (y0 <= -half_gap and y1 <= -half_gap) or (x0 > half_length and x1 > half_length) or \
+                    (x0 < -half_length and x1 < -half_length):
+                continue
+            for x in xs:
+                if abs(ax + bx * x) <= half_length and abs(ay + by * x) < half_gap and az + bz * x < depth:
+                    return True
+        return False
+
+    def _CalcRead(self, context: Context, output: BasicVector) -> None:
+        output.SetAtIndex(0, 1.0 if self._model(context).read else 0.0)
+
+    def _CalcMessage(self, context: Context, output: AbstractValue) -> None:
+        output.set_value(self._model(context).message or "")
+
+    def _CalcStatus(self, context: Context, output: AbstractValue) -> None:
+        output.set_value(self._model(context).status())
+
+    def _CalcSuccesses(self, context: Context, output: BasicVector) -> None:
+        output.SetAtIndex(0, float(sum(1 for a in self._model(context).attempts if a.read)))
+
+    def _CalcReason(self, context: Context, output: AbstractValue) -> None:
+        output.set_value(self._model(context).last_reason or "")
+
+
+_NO_OBSERVATION = (_NAN, _NAN, _NAN, False, _NAN)
+
+
+def _rows(X: RigidTransform) -> list:
+    return X.GetAsMatrix34().tolist()
+
+
+def _transform_point(m, x, y, z) -> Tuple[float, float, float]:
+    return (m[0][0] * x + m[0][1] * y + m[0][2] * z + m[0][3],
+            m[1][0] * x + m[1][1] * y + m[1][2] * z + m[1][3],
+            m[2][0] * x + m[2][1] * y + m[2][2] * z + m[2][3])
+
+
+def _edge_line_in_reader(m_RW, m_WB, y_B, z_B):
+    """The line {(x, y_B, z_B) in B} in R as (point at x = 0, direction per unit x): P_R(x) = a + b x."""
+    # Column x of R_WB, and the point (0, y_B, z_B) of B, in W; then both in R.
+    bw = (m_WB[0][0], m_WB[1][0], m_WB[2][0])
+    aw = (m_WB[0][1] * y_B + m_WB[0][2] * z_B + m_WB[0][3],
+          m_WB[1][1] * y_B + m_WB[1][2] * z_B + m_WB[1][3],
+          m_WB[2][1] * y_B + m_WB[2][2] * z_B + m_WB[2][3])
+    a = _transform_point(m_RW, *aw)
+    b = (m_RW[0][0] * bw[0] + m_RW[0][1] * bw[1] + m_RW[0][2] * bw[2],
+         m_RW[1][0] * bw[0] + m_RW[1][1] * bw[1] + m_RW[1][2] * bw[2],
+         m_RW[2][0] * bw[0] + m_RW[2][1] * bw[1] + m_RW[2][2] * bw[2])
+    return a, b
+
+
+def _far_rejection_bound(segments, anchor_body: int) -> Tuple[int, float]:
+    """(anchor body, reach): every point of the card lies within `reach` of the anchor body's origin, however
+    the card bends. card.py's hinges keep each segment rigid and join neighbours along their shared edges, so a
+    path along the card between two of its points keeps its flat length, at most the card's length plus its
+    height; the anchor's origin is within its farthest corner of its own segment. Doubled: segments whose
+    hinges are not on their edges, and margin; the bound only matters for a card tens of cm from the slot."""
+    segments = list(segments)
+    x_lo = min(s.x_range[0] for s in segments)
+    x_hi = max(s.x_range[1] for s in segments)
+    z_lo = min(s.z_range[0] for s in segments)
+    z_hi = max(s.z_range[1] for s in segments)
+    anchor = next(s for s in segments if int(s.body_index) == anchor_body)
+    p = np.asarray(anchor.p_CBo, dtype=float)
+    corners = [np.array([x, 0.0, z]) for x in anchor.x_range for z in anchor.z_range]
+    to_own_material = max(float(np.linalg.norm(c - p)) for c in corners)
+    return anchor_body, 2.0 * ((x_hi - x_lo) + (z_hi - z_lo) + to_own_material)
+
+
+_EDGE_SAMPLE_SPACING = 2.0e-3  # m along the bottom edge for the in-slot test; finer than the slot's ends matter
+
+
+def _precompute_segments(stripe: StripeSpec, segments: Sequence):
+    """Track pieces (segments whose height range holds the track centre line) and bottom-edge sample points,
+    both in each segment's body frame; and the card's height range in C."""
+    segments = list(segments)
+    _check(len(segments) > 0, "segments", "at least one card segment", segments)
+    for i, seg in enumerate(segments):
+        for name in ("body_index", "x_range", "z_range", "p_CBo"):
+            _check(hasattr(seg, name), f"segments[{i}]", f"an object with {name}", seg)
+        try:
+            body_index = int(seg.body_index)
+        except (TypeError, ValueError):
+            body_index = -1
+        _check(body_index >= 0, f"segments[{i}].body_index",
+               "a BodyIndex >= 0 (filled in when the card was added to the plant)", seg.body_index)
+        _check(len(seg.x_range) == 2 and seg.x_range[0] < seg.x_range[1], f"segments[{i}].x_range",
+               "(xmin, xmax) with xmin < xmax (m, in C)", seg.x_range)
+        _check(len(seg.z_range) == 2 and seg.z_range[0] < seg.z_range[1], f"segments[{i}].z_range",
+               "(zmin, zmax) with zmin < zmax (m, in C)", seg.z_range)
+        _check(np.shape(seg.p_CBo) == (3,) and np.all(np.isfinite(seg.p_CBo)), f"segments[{i}].p_CBo",
+               "3 finite numbers (m, in C)", seg.p_CBo)
+    z_lo = min(s.z_range[0] for s in segments)
+    z_hi = max(s.z_range[1] for s in segments)
+    pieces, bottoms = [], []
+    for seg in segments:
+        p = np.asarray(seg.p_CBo, dtype=float)
+        if seg.z_range[0] <= stripe.track_z <= seg.z_range[1]:
+            pieces.append(_TrackPiece(body_index=int(seg.body_index), x_lo=seg.x_range[0] - p[0],
+                                      x_hi=seg.x_range[1] - p[0], y_stripe=stripe.face_y - p[1],
+                                      z_track=stripe.track_z - p[2], x_CBo=float(p[0]), z_CBo=float(p[2])))
+        if seg.z_range[0] <= z_lo + 1e-9:
+            n = max(2, int(math.ceil((seg.x_range[1] - seg.x_range[0]) / _EDGE_SAMPLE_SPACING)) + 1)
+            x = np.linspace(seg.x_range[0], seg.x_range[1], n)
+            P_C = np.vstack([x, np.zeros(n), np.full(n, z_lo)])
+            bottoms.append((int(seg.body_index), P_C - p[:, None]))
+    _check(len(pieces) > 0, "segments", f"a segment whose z_range holds the track (z_C = {stripe.track_z} m)",
+           [s.z_range for s in segments])
+    return pieces, bottoms, z_lo, z_hi
+
+

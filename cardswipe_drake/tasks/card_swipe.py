@@ -1,0 +1,107 @@
+"""The card-swipe task: the paper's flexible magnetic card slid through a swipe reader (the framework's first task).
+
+Its pieces live in the concept subpackages and are referenced from here:
+  object and grasp: world/card.py (the segmented card, welded in the hand's card_grip frame)
+  target: world/workcell.py (the reader and its fixture board; target frame T = the reader frame R)
+  success oracle: reader/oracle.py (CardReaderOracle: a full, steady pass of the stripe over the head)
+  damage: station/monitors.py (DamageMonitor: bent too far, or forced out of the gap)
+  anchors and phases: sequencing/anchors.py (Fig. 5's twelve anchors; phases start, insert, slide)
+  conditions: experiments/conditions.py (Exp. 1 and Exp. 2 with the paper's rates beside them)
+Its scenario sections are `card`, `reader`, `anchors` and `damage`.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+from typing import Dict, FrozenSet
+
+import numpy as np
+from pydrake.systems.primitives import MatrixGain
+
+from cardswipe_drake.experiments.conditions import CONDITIONS, Condition
+from cardswipe_drake.reader.oracle import CardReaderOracle
+from cardswipe_drake.reader.stripe import ReaderSpec, StripeSpec
+from cardswipe_drake.runs.simulation import SwipeRequest, slot_path
+from cardswipe_drake.scenario import Scenario, apply_override
+from cardswipe_drake.sequencing.anchors import PHASES, Anchors, compute_anchors
+from cardswipe_drake.station.monitors import DamageMonitor
+from cardswipe_drake.tasks.base import DamageHandles, OracleHandles, StationParts, Task, TaskModels
+from cardswipe_drake.world.card import CardModel, add_card
+from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose, straight_edge_path
+from cardswipe_drake.world.robot import CARD_GRIP_FRAME
+from cardswipe_drake.world.workcell import Workcell, add_workcell
+
+# The experimenter watching the card needs no 500 Hz: 100 Hz is far faster than a person, and keeps the
+# monitor's geometry off the critical 2 ms path.
+DAMAGE_PERIOD = 0.01
+# Phases whose moves (and returns) carry the card's edge along a straight line: a card enters and runs along a
+# slot in a line, and a joint-space move from the start point arcs the edge 2-3 mm across the gap at the top
+# face (measured on the insert's stops), one from the insert point arcs it 1-3 mm into the slot floor.
+STRAIGHT_PHASES = frozenset({"insert", "slide"})
+EXP2_START_HEIGHT = 0.20  # m: Exp. 2 starts with the card 20 cm out from the slot, in front of it
+
+
+@dc.dataclass(frozen=True)
+class CardSwipeModels(TaskModels):
+    """The card task's models: the card (object) and the workcell (reader and fixture board; T = R)."""
+
+    card: CardModel = None
+    workcell: Workcell = None
+
+
+class CardSwipeTask(Task):
+    name = "card-swipe"
+    phases = PHASES
+
+    def add_models(self, plant, parser, scenario: Scenario) -> CardSwipeModels:
+        card = add_card(plant, scenario.card, plant.GetFrameByName(CARD_GRIP_FRAME))
+        workcell = add_workcell(plant, scenario.reader)
+        return CardSwipeModels(object=card.instance, targets=(workcell.reader, workcell.fixture),
+                               X_WT=workcell.X_WR, card=card, workcell=workcell)
+
+    def mid_air(self, scenario: Scenario) -> Scenario:
+        """The paper's calibration world (Fig. 3a): the reader moved away (its collision geometry removed)."""
+        return apply_override(scenario, "reader.present=false")
+
+    def anchors(self, station, variant: str) -> Anchors:
+        return compute_anchors(station, variant)
+
+    def straight_phases(self) -> FrozenSet[str]:
+        return STRAIGHT_PHASES
+
+    def straight_path(self, station, q_from, q_to, duration: float):
+        return straight_edge_path(station, q_from, q_to, duration)
+
+    def start_configuration(self, station, phases, variant: str, anchors: Anchors) -> np.ndarray:
+        """Exp. 1 (slide only): the card inserted in the top of the gap (the entry end for `variant`, the slide
+        direction), as the paper's experimenter left it. Exp. 2: the card 20 cm in front of the slot."""
+        seed = anchors.phases[phases[0]][0]
+        if phases[0] == "slide":
+            p_R, _ = slot_path(station.scenario, SwipeRequest(direction=variant))
+        else:
+            p_R = np.array([0.0, 0.0, EXP2_START_HEIGHT])
+        return solve_card_pose(station, card_pose_in_world(station, p_R), seed)
+
+    def add_oracle(self, builder, station: StationParts) -> OracleHandles:
+        scenario, plant, models = station.scenario, station.plant, station.models
+        oracle = builder.AddNamedSystem("card_reader", CardReaderOracle(
+            StripeSpec.from_config(scenario.card), ReaderSpec.from_config(scenario.reader, period=scenario.time_step),
+            models.workcell.X_WR, models.card.segments))
+        builder.Connect(plant.get_body_poses_output_port(), oracle.GetInputPort("body_poses"))
+        return OracleHandles(system=oracle, success=oracle.GetOutputPort("success"),
+                             reason=oracle.GetOutputPort("reason"), successes=oracle.GetOutputPort("successes"))
+
+    def add_damage_monitor(self, builder, station: StationParts) -> DamageHandles:
+        scenario, plant, models = station.scenario, station.plant, station.models
+        damage = builder.AddNamedSystem("damage_monitor", DamageMonitor(
+            models.card, scenario, models.workcell.X_WR, plant, DAMAGE_PERIOD))
+        builder.Connect(plant.get_state_output_port(models.card.instance), damage.GetInputPort("card_state"))
+        builder.Connect(plant.get_body_poses_output_port(), damage.GetInputPort("body_poses"))
+        return DamageHandles(system=damage, damaged=damage.GetOutputPort("damaged"),
+                             damage_reason=damage.GetOutputPort("damage_reason"))
+
+    def conditions(self) -> Dict[str, Dict[str, Condition]]:
+        grouped: Dict[str, Dict[str, Condition]] = {}
+        for condition in CONDITIONS.values():
+            grouped.setdefault(f"exp{condition.experiment}", {})[condition.name] = condition
+        return grouped
