@@ -279,9 +279,9 @@ def _run_experiments(args, conditions) -> int:
 
 
 def cmd_restore(args) -> int:
-    from cardswipe_drake.experiments import runner as experiments
+    from cardswipe_drake.experiments.run_folder import restore_from_csv
     check_output_folder(args.out, "--out")
-    count = experiments.restore_from_csv(args.run_dir, args.out)
+    count = restore_from_csv(args.run_dir, args.out)
     print(f"restored {count} trials from {Path(args.run_dir) / 'trials.csv'} into {Path(args.out) / 'trials.sqlite'}; "
           f"continue with the run's command and --resume --out {args.out}")
     return 0
@@ -379,7 +379,7 @@ EXPERIMENT_EXIT = """exit status: 0 when every trial ran; 2 for bad input (nothi
 table, report.md and trials.csv count it)."""
 
 EXIT_TRIAL_ERRORS = 3
-TRIAL_RUNNER_FACTORY = "cardswipe_drake.runs.trials:make_runner"  # experiments.RunnerFactory, found by name
+TRIAL_RUNNER_FACTORY = "cardswipe_drake.runs.trials:make_runner"  # trial_runner.RunnerFactory, found by name
 
 
 def _example(*lines: str) -> str:

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.experiments.memory import rebuild_models, trial_seed
 from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.detection.calibration import calibrate
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
@@ -41,11 +42,11 @@ def main() -> int:
     records = {}
     for _ in range(args.repeats):
         for index in range(args.trials):
-            seed = experiments.trial_seed(0, condition.key, index)
+            seed = trial_seed(0, condition.key, index)
             for kind in ("plain", "recorded"):
                 html = str(work / f"trial{index}.html") if kind == "recorded" else None
                 start = time.perf_counter()
-                record = runner(condition, index, seed, experiments.rebuild_models(condition, []), html)
+                record = runner(condition, index, seed, rebuild_models(condition, []), html)
                 walls[kind].append(time.perf_counter() - start)
                 sims[kind] += record.sim_time_s
                 records.setdefault(index, {})[kind] = {k: v for k, v in dc.asdict(record).items()

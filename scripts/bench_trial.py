@@ -27,7 +27,8 @@ import numpy as np
 from tqdm import tqdm
 
 from cardswipe_drake.detection.calibration import calibrate
-from cardswipe_drake.experiments.runner import condition_by_key, make_models, trial_seed
+from cardswipe_drake.experiments.conditions import condition_by_key
+from cardswipe_drake.experiments.memory import make_models, trial_seed
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
 from cardswipe_drake.runs.trials import make_runner
 

@@ -16,6 +16,7 @@ import tempfile
 from pathlib import Path
 
 from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.experiments.memory import rebuild_models, trial_seed
 from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.runs import trials
 from cardswipe_drake.detection.calibration import calibrate
@@ -45,8 +46,8 @@ def main() -> int:
     condition = conditions_for(1, "detector")[0]
     html = work / "trial.html"
     for index in range(args.max_trials):
-        seed = experiments.trial_seed(0, condition.key, index)
-        record = runner(condition, index, seed, experiments.rebuild_models(condition, []), str(html))
+        seed = trial_seed(0, condition.key, index)
+        record = runner(condition, index, seed, rebuild_models(condition, []), str(html))
         print(f"trial {index}: {record.reason}, {record.detector_firings} detector firing(s)", file=sys.stderr)
         if record.detector_firings:
             break

@@ -22,9 +22,11 @@ import pytest
 
 from cardswipe_drake.experiments.conditions import (
     CONDITIONS, DIRECTION_DOWN, DIRECTION_UP, ExperimentError, all_conditions, condition_by_key, conditions_for)
-from cardswipe_drake.experiments.runner import (
-    ERROR_REASON_PREFIX, restore_from_csv, execute_trial, make_models, rebuild_models, replay_path, run_conditions,
-    trial_seed)
+from cardswipe_drake.experiments.memory import make_models, rebuild_models, trial_seed
+from cardswipe_drake.experiments.records import ERROR_REASON_PREFIX
+from cardswipe_drake.experiments.run_folder import restore_from_csv
+from cardswipe_drake.experiments.runner import replay_path, run_conditions
+from cardswipe_drake.experiments.trial_runner import execute_trial
 from cardswipe_drake.sequencing.planner import MoveOutcome, SequencePlanner
 from cardswipe_drake.experiments.records import DB_FILENAME, TrialRecord, TrialStore
 from cardswipe_drake.experiments.conditions import PAPER_RESULTS

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.experiments.memory import rebuild_models
 from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.runs import trials
 from cardswipe_drake.station.inspection import VIEWS, bend_colour, view_pose
@@ -62,7 +63,7 @@ def test_drawing_or_watching_a_trial_changes_none_of_its_record_and_watching_pac
 
     def run(record_html=None):
         runner = make_runner(yaml)
-        return runner, runner(condition, index, seed, experiments.rebuild_models(condition, []), record_html)
+        return runner, runner(condition, index, seed, rebuild_models(condition, []), record_html)
 
     _, plain = run()
     runner, recorded = run(str(tmp_path / "trial.html"))

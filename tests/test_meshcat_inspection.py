@@ -16,6 +16,7 @@ from browser import MeshcatBrowser
 from PIL import Image
 
 from cardswipe_drake.experiments import runner as experiments
+from cardswipe_drake.experiments.memory import rebuild_models, trial_seed
 from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.detection.calibration import calibrate
 from cardswipe_drake.station.inspection import DETECTOR_RED, READ_GREEN, VIEWS
@@ -55,9 +56,9 @@ def replays(tmp_path_factory):
     out = {}
     for name, index, seed in (READ_TRIAL, ("detector", 0, None)):
         condition = conditions_for(1, name)[0]
-        seed = experiments.trial_seed(0, condition.key, index) if seed is None else seed
+        seed = trial_seed(0, condition.key, index) if seed is None else seed
         html = folder / f"{name}.html"
-        record = runner(condition, index, seed, experiments.rebuild_models(condition, []), str(html))
+        record = runner(condition, index, seed, rebuild_models(condition, []), str(html))
         out[name] = (html, record)
     return out
 

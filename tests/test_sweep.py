@@ -24,7 +24,7 @@ import pytest
 
 from cardswipe_drake.cli import main as cli_main
 from cardswipe_drake.experiments.conditions import CONDITIONS
-from cardswipe_drake.experiments.runner import make_models
+from cardswipe_drake.experiments.memory import make_models
 from cardswipe_drake.experiments.report import wilson_interval
 from cardswipe_drake.experiments.sweep import (
     LocalEngine, SweepError, SweepPoint, grid_points, load_points_file, parse_grid, point_scenarios, run_sweep,

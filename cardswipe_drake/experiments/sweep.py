@@ -44,14 +44,14 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from cardswipe_drake.experiments.runner import (
-    Condition, ExperimentError, _parent_alive, _runner_for, condition_by_key, execute_trial, expected_cost,
-    rebuild_models, runner_factory_name)
+from cardswipe_drake.experiments.conditions import Condition, ExperimentError, condition_by_key
+from cardswipe_drake.experiments.memory import rebuild_models
+from cardswipe_drake.experiments.runner import _parent_alive, expected_cost
+from cardswipe_drake.experiments.trial_runner import execute_trial, runner_factory_name, runner_for
 from cardswipe_drake.experiments.records import TrialRecord, run_metadata, to_json
 from cardswipe_drake.scenario import ScenarioError, load_scenario, scenario_to_yaml
 from cardswipe_drake.experiments.sweep_store import SWEEP_DB_FILENAME, SweepStore
 
-from cardswipe_drake.experiments.sweep_cli import ENGINES
 LOCK_FILENAME = "sweep.sqlite.lock"
 SWEEP_SEED_SCHEME = ("numpy.random.SeedSequence([base_seed, zlib.crc32(point overrides as sorted JSON), "
                      "zlib.crc32(condition), trial_index]).generate_state(1, numpy.uint32)[0]")
@@ -189,7 +189,7 @@ def run_unit(spec: Mapping, done: Sequence[str], emit: Callable[[str], None],
     records = [record_from_json(text) for text in done]
     models = rebuild_models(condition, records)
     # The process's cached runner: a worker builds its station once and keeps it while the point stays the same.
-    runner = _runner_for(spec["factory"], spec["scenario_yaml"], spec["options_json"])
+    runner = runner_for(spec["factory"], spec["scenario_yaml"], spec["options_json"])
     setup = time.perf_counter() - started_wall
     ran = 0
     for index in range(len(records), int(spec["trials"])):
@@ -331,7 +331,7 @@ class LocalEngine:
 
 # --- the sweep -----------------------------------------------------------------------------------------------
 @contextlib.contextmanager
-def _exclusive_folder(out_dir: Path):
+def exclusive_folder(out_dir: Path):
     """Refuses a second driver on the same folder (the lock dies with its process)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / LOCK_FILENAME, "a+", encoding="utf-8") as handle:
@@ -386,7 +386,7 @@ def run_sweep(points: Sequence[SweepPoint], scenario_yamls: Sequence[str], condi
                   "base_seed": int(base_seed), "seed_scheme": SWEEP_SEED_SCHEME, "factory": factory,
                   "options": [options[p.index] for p in points]}
     started = time.perf_counter()
-    with _exclusive_folder(out_dir), SweepStore.open_folder(out_dir) as store:
+    with exclusive_folder(out_dir), SweepStore.open_folder(out_dir) as store:
         _check_definition(store, out_dir, definition, resume)
         sessions = store.get_meta(META_SESSIONS, [])
         session = len(sessions)
