@@ -372,6 +372,8 @@ def _stored_count(out_dir):
     connection = sqlite3.connect(Path(out_dir) / DB_FILENAME)
     try:
         return connection.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
+    except sqlite3.OperationalError:
+        return 0  # the file exists, its tables not yet: the run is still starting
     finally:
         connection.close()
 
