@@ -173,7 +173,7 @@ def _torques_path(model_path: str) -> Path:
 
 
 def cmd_plot(args) -> int:
-    from cardswipe_drake.detection.detector import BackgroundModel, load_torques
+    from cardswipe_drake.detection.background_model import BackgroundModel, load_torques
     from cardswipe_drake.detection.plots import plot_calibration, plot_detection
     model = BackgroundModel.load(args.model)
     check_output_folder(args.out, "--out")
@@ -338,7 +338,7 @@ def cmd_sweep(args) -> int:
 def _load_detector(path):
     if not path:
         return None
-    from cardswipe_drake.detection.detector import BackgroundModel
+    from cardswipe_drake.detection.background_model import BackgroundModel
     return BackgroundModel.load(path)
 
 
@@ -538,7 +538,7 @@ def cmd_scenario(args) -> int:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from cardswipe_drake.detection.detector import BackgroundModelFileError
+    from cardswipe_drake.detection.model_fields import BackgroundModelFileError
     from cardswipe_drake.experiments.conditions import ExperimentError
     from cardswipe_drake.scenario import ScenarioError
     from cardswipe_drake.station.visualization import DiagramOutputError

@@ -27,7 +27,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
-from cardswipe_drake.detection.detector import NUM_JOINTS, BackgroundModel, ConstraintDetector
+from cardswipe_drake.detection.background_model import BackgroundModel
+from cardswipe_drake.detection.detector import ConstraintDetector
+from cardswipe_drake.detection.model_fields import NUM_JOINTS
 
 PAPER_N = 37790
 SAMPLE_PERIOD = 0.002
@@ -157,7 +159,7 @@ def bench_in_diagram(scenario=None, repeats: int = 3, request=None) -> dict:
 
 def run_benchmarks(n: int, steps: int, repeats: int) -> dict:
     T = synthetic_calibration_torques(n)
-    model = BackgroundModel.fit(T)
+    model = BackgroundModel.fit(T, delta=0.25, components=2, signal="measured")
     inside = T[n // 2]
     outside = model.mean + (3.0 / model.delta) * np.abs(model.project(T)).max() * model.components[0]
     per_sample_count = min(n, 2000)
@@ -166,7 +168,7 @@ def run_benchmarks(n: int, steps: int, repeats: int) -> dict:
         "n": n,
         "cells": len(model.cells),
         "explained_variance_first_two": float(model.explained_variance_ratio[:2].sum()),
-        "fit_ms": 1e3 * best_time(lambda: BackgroundModel.fit(T), repeats),
+        "fit_ms": 1e3 * best_time(lambda: BackgroundModel.fit(T, delta=0.25, components=2, signal="measured"), repeats),
         "classify_ms": 1e3 * best_time(lambda: model.classify(T), repeats),
         "is_constrained_us_per_sample": 1e6 * best_time(
             lambda: [model.is_constrained(tau) for tau in T[:per_sample_count]], max(1, repeats // 2))

@@ -64,7 +64,8 @@ from cardswipe_drake.world import card as card_module
 from cardswipe_drake.world import workcell as workcell_module
 from cardswipe_drake.reader import read_model as reader_module
 from cardswipe_drake.world.card import add_card
-from cardswipe_drake.detection.detector import BackgroundModel, ConstraintDetector
+from cardswipe_drake.detection.background_model import BackgroundModel
+from cardswipe_drake.detection.detector import ConstraintDetector
 from cardswipe_drake.station.monitors import ContactMonitor, DamageMonitor
 from cardswipe_drake.station.motion import JointMoveSource
 from cardswipe_drake.reader.oracle import CardReaderOracle
@@ -627,7 +628,7 @@ def fit_background(scenario: Scenario, plan) -> BackgroundModel:
     rng = np.random.default_rng(scenario.seed)
     T = log.data().T
     return BackgroundModel.fit(T + rng.normal(0.0, scenario.sensing.torque_noise_std, T.shape),
-                               scenario_name="bench_sim free", signal="measured")
+                               delta=0.25, components=2, scenario_name="bench_sim free", signal="measured")
 
 
 def load_reader_module(path: Optional[Path]):

@@ -52,7 +52,7 @@ import numpy as np
 from cardswipe_drake.detection.calibration import (PAUSE, PAPER_SAMPLES, calibration_moves, mid_air, record_free_space,
                                          start_move)
 from cardswipe_drake.world.card import bend_angles_deg
-from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
 from cardswipe_drake.world.robot import WAM_HOME
 from cardswipe_drake.scenario import Scenario, load_scenario

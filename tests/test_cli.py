@@ -17,7 +17,7 @@ import pytest
 import yaml
 
 from cardswipe_drake import cli
-from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.experiments.records import TrialStore
 from cardswipe_drake.scenario import load_scenario
 from cardswipe_drake.scenario_fields import FIELD_SPECS

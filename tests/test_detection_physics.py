@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from cardswipe_drake.detection.calibration import PAUSE, calibrate, calibration_moves, record_free_space, start_move
-from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose
 from cardswipe_drake.world.robot import WAM_HOME
 from cardswipe_drake.scenario import load_scenario, with_station

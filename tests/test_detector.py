@@ -14,17 +14,17 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from cardswipe_drake.detection.detector import (
-    FORMAT_VERSION,
-    BackgroundModel,
-    BackgroundModelError,
-    BackgroundModelFileError,
-    ConstraintDetector,
-)
+from cardswipe_drake.detection.background_model import BackgroundModel
+from cardswipe_drake.detection.detector import ConstraintDetector
+from cardswipe_drake.detection.model_fields import FORMAT_VERSION, BackgroundModelError, BackgroundModelFileError
 from cardswipe_drake.detection.plots import plot_calibration, plot_detection
 
 PERIOD = 0.002
 KNOWN_VARIANCES = np.array([25.0, 9.0, 2.0, 1.0, 0.25, 0.09, 0.01])  # N·m², distinct so the axes are defined
+
+# The paper's method (§IV): delta 1/4, two components, the measured torque. BackgroundModel.fit's own defaults are
+# the scenario's (scenario.DetectorConfig), which this file's synthetic checks do not depend on.
+PAPER_METHOD = dict(delta=0.25, components=2, signal="measured")
 
 
 def random_rotation(rng: np.random.Generator, n: int = 7) -> np.ndarray:
@@ -40,7 +40,7 @@ def synthetic():
     mean = rng.uniform(-10.0, 10.0, size=7)
     n = 37790
     T = mean + (rng.standard_normal((n, 7)) * np.sqrt(KNOWN_VARIANCES)) @ axes.T
-    return dict(T=T, axes=axes, mean=mean, times=np.arange(n) * PERIOD, model=BackgroundModel.fit(T))
+    return dict(T=T, axes=axes, mean=mean, times=np.arange(n) * PERIOD, model=BackgroundModel.fit(T, **PAPER_METHOD))
 
 
 def paper_example_model(rng_seed: int = 4) -> BackgroundModel:
@@ -117,7 +117,7 @@ def test_fit_cells_are_eq_6_and_7(synthetic):
 def test_fit_is_deterministic_and_sign_fixed(synthetic):
     T = synthetic["T"]
     shuffled = T[np.random.default_rng(1).permutation(T.shape[0])]
-    a, b = BackgroundModel.fit(T), BackgroundModel.fit(shuffled)
+    a, b = BackgroundModel.fit(T, **PAPER_METHOD), BackgroundModel.fit(shuffled, **PAPER_METHOD)
     np.testing.assert_allclose(a.components, b.components, atol=1e-12)
     assert a.cells == b.cells
     for row in a.components:

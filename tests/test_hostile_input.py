@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cardswipe_drake import cli
-from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.scenario import Scenario
 from cardswipe_drake.scenario_fields import FIELD_SPECS, leaf_fields
 

@@ -7,7 +7,7 @@ import pytest
 
 from cardswipe_drake.experiments import runner as experiments
 from cardswipe_drake.sequencing.anchors import compute_anchors
-from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.sequencing.learner import make_phase_models
 from cardswipe_drake.sequencing.planner import SequencePlanner
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml, with_station

@@ -13,7 +13,7 @@ from typing import Dict, Optional
 import numpy as np
 from tqdm import tqdm
 
-from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.runs.simulation import make_simulator
 from cardswipe_drake.scenario import Scenario, scenario_to_yaml, with_station
 from cardswipe_drake.sequencing.learner import sample_candidates

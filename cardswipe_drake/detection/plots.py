@@ -18,7 +18,8 @@ from matplotlib.collections import PatchCollection, PathCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from cardswipe_drake.detection.detector import NUM_JOINTS, BackgroundModel
+from cardswipe_drake.detection.background_model import BackgroundModel
+from cardswipe_drake.detection.model_fields import NUM_JOINTS
 
 PathLike = Union[str, os.PathLike]
 

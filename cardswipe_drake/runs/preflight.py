@@ -5,7 +5,7 @@ with N trials stored as errors and a table of 0/N successes."""
 from pathlib import Path
 from typing import Optional, Sequence
 
-from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.experiments.conditions import Condition, ExperimentError
 from cardswipe_drake.experiments.runner import check_store
 from cardswipe_drake.outputs import check_output_folder

@@ -18,7 +18,7 @@ from typing import Dict, Optional, Tuple
 
 from pydrake.common.yaml import yaml_load_typed
 
-from cardswipe_drake.detection.detector import BackgroundModel
+from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.experiments.records import TrialRecord
 from cardswipe_drake.experiments.runner import RUN_FOLDER_OPTION
 from cardswipe_drake.runs.sequence import run_sequence

@@ -29,7 +29,8 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain, Saturation, VectorLogSink
 
-from cardswipe_drake.detection.detector import BackgroundModel, ConstraintDetector
+from cardswipe_drake.detection.background_model import BackgroundModel
+from cardswipe_drake.detection.detector import ConstraintDetector
 from cardswipe_drake.reader.stripe import StripeSpec
 from cardswipe_drake.scenario import Scenario, ScenarioError
 from cardswipe_drake.sequencing.sequencer import KnnSequencer
