@@ -69,7 +69,10 @@ def run(planner, environment):
 
 
 def make_planner(phases=EXP2_PHASES, learning=True, seed=0, models=None, **kwargs):
+    """A planner whose bound on phase moves (40 unless given) stays clear of the rules these tests script; the
+    scenario's own bound (sequencer.max_moves, the planner's default) is tested where it is named."""
     start = HOME if phases == EXP2_PHASES else ANCHORS["insert"][0]
+    kwargs.setdefault("max_attempts", 40)
     return SequencePlanner(phases, ANCHORS, start, learning=learning, rng_seed=seed,
                            models=models, **kwargs)
 

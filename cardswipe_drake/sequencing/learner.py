@@ -14,7 +14,9 @@ from typing import Optional
 import numpy as np
 from sklearn.neighbors import KNeighborsClassifier
 
-N_CANDIDATES = 1000
+from cardswipe_drake.scenario import SequencerConfig
+
+N_CANDIDATES = SequencerConfig().candidates  # the scenario's sequencer.candidates (the paper: 1000)
 N_NEIGHBORS = 3
 UNINFORMED_PRIOR = 0.5
 

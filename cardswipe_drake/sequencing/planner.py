@@ -55,7 +55,8 @@ from typing import Optional
 
 import numpy as np
 
-from cardswipe_drake.sequencing.learner import N_CANDIDATES, PhaseModel, make_phase_models, sample_candidates
+from cardswipe_drake.scenario import SequencerConfig
+from cardswipe_drake.sequencing.learner import PhaseModel, make_phase_models, sample_candidates
 
 PHASE_MOVE = "phase"
 RETURN_MOVE = "return"
@@ -65,8 +66,8 @@ REASON_NOT_READ = "not_read"
 REASON_DAMAGED = "damaged"
 REASON_BOUND = "bound"
 
-DEFAULT_MAX_ATTEMPTS = 40
-DEFAULT_CONSECUTIVE_NEXT_FAILURES = 10
+# The defaults are the scenario's `sequencer` section (one source of truth); the trial runner passes its values.
+_SEQUENCER_DEFAULTS = SequencerConfig()
 
 
 class PlannerInputError(ValueError):
@@ -221,9 +222,9 @@ class SequencePlanner:
     """
 
     def __init__(self, phases, anchors, start_q, learning: bool, rng_seed,
-                 max_attempts: int = DEFAULT_MAX_ATTEMPTS,
-                 consecutive_next_failures: int = DEFAULT_CONSECUTIVE_NEXT_FAILURES,
-                 models: Optional[dict] = None, n_candidates: int = N_CANDIDATES):
+                 max_attempts: int = _SEQUENCER_DEFAULTS.max_moves,
+                 consecutive_next_failures: int = _SEQUENCER_DEFAULTS.consecutive_next_failures,
+                 models: Optional[dict] = None, n_candidates: int = _SEQUENCER_DEFAULTS.candidates):
         self._phases = self._check_phases(phases)
         self._start_q = self._check_start_q(start_q)
         self._anchors = self._check_anchors(anchors)
