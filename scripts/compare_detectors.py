@@ -45,41 +45,29 @@ import os
 import platform
 import sys
 import time
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import List, Optional, Sequence
 
 import numpy as np
 
-from cardswipe_drake.detection.calibration import (PAUSE, PAPER_SAMPLES, calibration_moves, mid_air, record_free_space,
-                                         start_move)
+from cardswipe_drake.detection.calibration import PAUSE, PAPER_SAMPLES, calibration_moves, record_free_space, start_move
 from cardswipe_drake.world.card import bend_angles_deg
 from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
 from cardswipe_drake.world.robot import WAM_HOME
-from cardswipe_drake.scenario import Scenario, load_scenario
+from cardswipe_drake.scenario import Scenario, load_scenario, with_station
+from cardswipe_drake.station.sensing import SIGNAL_PORTS
+from cardswipe_drake.tasks import CARD_SWIPE
 from cardswipe_drake.runs.simulation import (SEATED_HEIGHT, SETTLE_TIME, MotionPlan, SwipeRequest,
                                         make_simulator, plan_motion, plan_swipe, slot_path)
 from cardswipe_drake.station.build import build_station
+from cardswipe_drake.detection.comparison import (
+    LATENCY_BUDGET_MS, ONSET_FORCE, Case, DetectorSpec, FreeSpace, Score, Trace, evaluate, score_case)
 from pydrake.trajectories import PiecewisePolynomial
 
-SIGNALS = {"measured": "measured_torque", "residual": "external_torque_estimate"}
-# The WAM model's motor peak torques (models/wam7.sdf, OpenRAVE maxtorque) and franka_ros's default collision
-# thresholds on the external-torque estimate (reference/card-and-reader.md), N m per joint.
-WAM_MOTOR_LIMITS = np.array([77.3, 160.6, 95.6, 29.4, 11.6, 11.6, 2.7])
-FRANKA_COLLISION_THRESHOLDS = np.array([20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0])
 
 
 # ---------------------------------------------------------------------------------------------------------------
 # Recording: free space (both signals at once) and traced cases (torques plus the card's bend every 2 ms).
-
-
-@dc.dataclass
-class FreeSpace:
-    """Mid-air swipes: sample times (n,) s and each signal's torques (n, 7) N m."""
-
-    seed: int
-    time: np.ndarray
-    torques: Dict[str, np.ndarray]
-    move_starts: np.ndarray  # s: when each move began (the detector's latch clears there)
 
 
 INSERT_HOVER = 1.0e-3  # m: the slide starts from the card's edge 1 mm above the floor
@@ -89,8 +77,8 @@ def record_free_space_signals(scenario: Scenario, samples: int, seed: int) -> Fr
     """calibration.record_free_space's run (same moves, noise and pauses for the same seed), keeping both
     signals, so one simulation serves the measured and the residual detector. `check_recorder` proves the
     equivalence on a short run."""
-    scenario = mid_air(scenario)
-    station = build_station(scenario, with_reader_oracle=False)
+    scenario = CARD_SWIPE.mid_air(scenario)
+    station = build_station(with_station(scenario, oracle=False))
     rng = np.random.default_rng(seed)
     needed_time = samples * scenario.time_step
     moves = calibration_moves(station, rng, count=max(3, int(np.ceil(needed_time / 0.4)) + 3))
@@ -109,46 +97,17 @@ def record_free_space_signals(scenario: Scenario, samples: int, seed: int) -> Fr
     if len(logs["time"]) < samples:
         raise RuntimeError(f"free space: logged {len(logs['time'])} samples, fewer than the {samples} asked for")
     return FreeSpace(seed=seed, time=logs["time"][:samples],
-                     torques={s: logs[port][:samples] for s, port in SIGNALS.items()}, move_starts=np.array(starts))
+                     torques={s: logs[port][:samples] for s, port in SIGNAL_PORTS.items()}, move_starts=np.array(starts))
 
 
 def check_recorder(scenario: Scenario, samples: int = 400, seed: int = 3) -> None:
     """Raises if record_free_space_signals and the package's record_free_space disagree on any sample."""
     mine = record_free_space_signals(scenario, samples, seed)
-    for signal in SIGNALS:
+    for signal in SIGNAL_PORTS:
         package = record_free_space(scenario, samples, signal, progress=False, seed=seed).torques
         if not np.array_equal(mine.torques[signal], package):
             raise RuntimeError(f"record_free_space_signals no longer reproduces calibration.record_free_space "
                                f"({signal}); update this script")
-
-
-@dc.dataclass
-class Case:
-    """A motion run with the reader present. kind: "wall" (should be detected) or "clear" (should not).
-    make(station) -> MotionPlan, or a list of (destination q, duration) joint moves after q_initial."""
-
-    name: str
-    kind: str
-    make: Callable
-    note: str = ""
-    scored: bool = True  # counted in the detection rate (False: reported only)
-    mid_air: bool = False
-
-
-@dc.dataclass
-class Trace:
-    """One case's run: sample times, torques of both signals, the card's largest bend (deg, height- or
-    length-wise) and the total contact force at every sample, and the summary of the station."""
-
-    case: str
-    time: np.ndarray
-    torques: Dict[str, np.ndarray]
-    bend_deg: np.ndarray
-    left_gap: np.ndarray  # bool per sample: the damage monitor's latched "forced out of the gap" (100 Hz)
-    force_n: np.ndarray  # total contact force per sample, N
-    first_contact_s: Optional[float]
-    detector_time_s: Optional[float] = None  # the in-diagram detector's first firing, if one was wired
-    move_stopped: Optional[bool] = None
 
 
 def with_resting_ends(trajectory: PiecewisePolynomial) -> PiecewisePolynomial:
@@ -205,8 +164,7 @@ def sampling_mid_period():
 
 
 def _station(scenario: Scenario, model: Optional[BackgroundModel]):
-    return build_station(scenario, with_reader_oracle=False, detector=model,
-                         detector_signal=model.signal if model is not None else "measured")
+    return build_station(with_station(scenario, oracle=False), detector=model)
 
 
 def trace_case(scenario: Scenario, case: Case, model: Optional[BackgroundModel] = None,
@@ -214,7 +172,7 @@ def trace_case(scenario: Scenario, case: Case, model: Optional[BackgroundModel] 
     """Runs `case` 2 ms at a time, recording the bend and the contact force per sample; with `model`, the
     station's detector is wired in (and stops the move when it fires)."""
     if case.mid_air:
-        scenario = mid_air(scenario)
+        scenario = CARD_SWIPE.mid_air(scenario)
     station = _station(scenario, model)
     q_initial, motion, duration = _plan_of(case, station, resting_ends)
     simulator = make_simulator(station, q_initial)
@@ -244,7 +202,7 @@ def trace_case(scenario: Scenario, case: Case, model: Optional[BackgroundModel] 
         raise RuntimeError(f"case {case.name}: the simulation diverged")
     logs = station.logs(context)
     contact = station.diagram.GetOutputPort("contact_stats").Eval(context)
-    trace = Trace(case=case.name, time=logs["time"], torques={s: logs[p] for s, p in SIGNALS.items()},
+    trace = Trace(case=case.name, time=logs["time"], torques={s: logs[p] for s, p in SIGNAL_PORTS.items()},
                   bend_deg=np.array(bends)[:len(logs["time"])], left_gap=np.array(left)[:len(logs["time"])],
                   # contact_stats holds the force of the previous 2 ms sample: shift it onto its own sample
                   force_n=np.append(np.array(forces)[1:], forces[-1])[:len(logs["time"])],
@@ -344,145 +302,6 @@ def default_cases(quick: bool = False) -> List[Case]:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# Detectors, fitted on calibration torques, classifying logged torques offline.
-
-
-@dc.dataclass(frozen=True)
-class DetectorSpec:
-    """kind: "pca-grid" (BackgroundModel(delta, components)), "envelope" (|tau - M| > k * calibration max
-    deviation on any joint) or "fixed" (|tau| > the signal's fixed limits on any joint)."""
-
-    kind: str
-    signal: str
-    delta: float = 0.25
-    components: int = 2
-    k: float = 1.0
-
-    def label(self) -> str:
-        if self.kind == "pca-grid":
-            return f"PCA grid, {self.signal}, δ={self.delta:g}, k={self.components}"
-        if self.kind == "envelope":
-            return f"per-joint envelope, {self.signal}, {self.k:g}× calibration max"
-        limits = "WAM motor limits" if self.signal == "measured" else "franka collision thresholds"
-        return f"fixed limits, {self.signal} ({limits})"
-
-    def fit(self, T: np.ndarray) -> "Fitted":
-        if self.kind == "pca-grid":
-            model = BackgroundModel.fit(T, delta=self.delta, components=self.components, signal=self.signal)
-            return Fitted(self, model.classify, len(model.cells), model)
-        if self.kind == "envelope":
-            mean = T.mean(axis=0)
-            bound = self.k * np.abs(T - mean).max(axis=0)
-            return Fitted(self, lambda X: np.any(np.abs(X - mean) > bound, axis=1), None)
-        if self.kind == "fixed":
-            limits = WAM_MOTOR_LIMITS if self.signal == "measured" else FRANKA_COLLISION_THRESHOLDS
-            return Fitted(self, lambda X: np.any(np.abs(X) > limits, axis=1), None)
-        raise ValueError(f"DetectorSpec.kind {self.kind!r}: expected pca-grid, envelope or fixed")
-
-
-@dc.dataclass
-class Fitted:
-    spec: DetectorSpec
-    classify: Callable[[np.ndarray], np.ndarray]
-    cells: Optional[int]
-    model: Optional[BackgroundModel] = None
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Scores.
-
-ONSET_FORCE = 0.1  # N: a firing before the contact force ever exceeded this is a false alarm (a seated card
-# rests on the head with 0.02-0.05 N; a wall's force passes 0.1 N a few ms before the 0.5 N "first contact")
-LATENCY_BUDGET_MS = 20.0  # issue 3 section 6
-
-
-@dc.dataclass
-class CaseScore:
-    case: str
-    kind: str
-    scored: bool
-    fired_s: Optional[float]  # first firing
-    latency_ms: Optional[float]  # first firing - first contact (0.5 N); negative: during the onset
-    false_alarm: bool  # fired before any contact (force never > ONSET_FORCE so far)
-    bend_deg: Optional[float]  # the card's largest bend at the first firing
-    fired_fraction: float  # of the run's samples
-
-    @property
-    def detected(self) -> bool:
-        return self.fired_s is not None and not self.false_alarm
-
-    @property
-    def in_time(self) -> bool:
-        return self.detected and self.latency_ms is not None and self.latency_ms <= LATENCY_BUDGET_MS
-
-
-def score_case(trace: Trace, case: Case, fired: np.ndarray) -> CaseScore:
-    hits = np.flatnonzero(fired)
-    if hits.size == 0:
-        return CaseScore(case.name, case.kind, case.scored, None, None, False, None, 0.0)
-    i = int(hits[0])
-    peak_so_far = float(trace.force_n[:i + 1].max())
-    latency = None if trace.first_contact_s is None else 1e3 * (trace.time[i] - trace.first_contact_s)
-    return CaseScore(case.name, case.kind, case.scored, float(trace.time[i]), latency, peak_so_far <= ONSET_FORCE,
-                     float(trace.bend_deg[i]), float(fired.mean()))
-
-
-@dc.dataclass
-class Score:
-    spec: DetectorSpec
-    n: int
-    cells: Optional[int]
-    fp_samples_pct: float  # held-out free space, % of samples
-    fp_moves_pct: float  # held-out moves with at least one false-positive sample (each would be stopped)
-    cases: List[CaseScore]
-
-    def walls(self) -> List[CaseScore]:
-        return [c for c in self.cases if c.kind == "wall" and c.scored]
-
-    def clear(self) -> List[CaseScore]:
-        return [c for c in self.cases if c.kind == "clear" and c.scored]
-
-    def summary(self) -> dict:
-        walls = self.walls()
-        detected = [c for c in walls if c.detected]
-        latencies = [c.latency_ms for c in detected]
-        bends = [c.bend_deg for c in detected]
-        return dict(
-            detector=self.spec.label(), n=self.n, cells=self.cells, fp_samples_pct=self.fp_samples_pct,
-            fp_moves_pct=self.fp_moves_pct, walls=len(walls), detected=len(detected),
-            in_time=sum(c.in_time for c in walls), false_alarms=sum(c.false_alarm for c in walls),
-            latency_ms_median=_median(latencies), latency_ms_max=max(latencies) if latencies else None,
-            bend_deg_median=_median(bends), bend_deg_max=max(bends) if bends else None,
-            clear=len(self.clear()), clear_fired=sum(c.fired_s is not None for c in self.clear()))
-
-
-def _median(values) -> Optional[float]:
-    return float(np.median(values)) if len(values) else None
-
-
-def fp_rates(fitted: Fitted, held_out: Sequence[FreeSpace]) -> tuple:
-    """(% of held-out samples classified constrained, % of held-out moves with at least one such sample)."""
-    samples = fired_samples = moves = fired_moves = 0
-    for run in held_out:
-        fired = fitted.classify(run.torques[fitted.spec.signal])
-        samples += fired.size
-        fired_samples += int(fired.sum())
-        move_of_sample = np.searchsorted(run.move_starts, run.time, side="right")
-        moves += len(run.move_starts)
-        fired_moves += len(set(move_of_sample[fired].tolist()) - {0})  # 0: the samples before the first move
-    return 100.0 * fired_samples / samples, 100.0 * fired_moves / max(1, moves)
-
-
-def evaluate(spec: DetectorSpec, calibration: FreeSpace, n: int, held_out: Sequence[FreeSpace],
-             traces: Sequence[Trace], cases: Sequence[Case]) -> Score:
-    fitted = spec.fit(calibration.torques[spec.signal][:n])
-    fp_samples, fp_moves = fp_rates(fitted, held_out)
-    scores = [score_case(trace, case, fitted.classify(trace.torques[spec.signal]))
-              for trace, case in zip(traces, cases)]
-    return Score(spec, n, fitted.cells, fp_samples, fp_moves, scores)
-
-
-# ---------------------------------------------------------------------------------------------------------------
 # The runs, simulated once (and cached).
 
 
@@ -530,13 +349,13 @@ def save_dataset(data: Dataset, path: str) -> None:
     for prefix, run in [("cal", data.calibration)] + [(f"held{i}", r) for i, r in enumerate(data.held_out)]:
         arrays.update({f"{prefix}/time": run.time, f"{prefix}/move_starts": run.move_starts,
                        f"{prefix}/seed": np.array(run.seed)})
-        arrays.update({f"{prefix}/{s}": run.torques[s] for s in SIGNALS})
+        arrays.update({f"{prefix}/{s}": run.torques[s] for s in SIGNAL_PORTS})
     for i, trace in enumerate(data.traces):
         arrays.update({f"trace{i}/time": trace.time, f"trace{i}/bend_deg": trace.bend_deg,
                        f"trace{i}/left_gap": trace.left_gap, f"trace{i}/force_n": trace.force_n,
                        f"trace{i}/first_contact_s": np.array(np.nan if trace.first_contact_s is None
                                                              else trace.first_contact_s)})
-        arrays.update({f"trace{i}/{s}": trace.torques[s] for s in SIGNALS})
+        arrays.update({f"trace{i}/{s}": trace.torques[s] for s in SIGNAL_PORTS})
     np.savez_compressed(path, **arrays)
 
 
@@ -550,13 +369,13 @@ def load_dataset(path: str, meta: dict, cases: Sequence[Case]) -> Optional[Datas
 
         def free(prefix):
             return FreeSpace(seed=int(f[f"{prefix}/seed"]), time=f[f"{prefix}/time"],
-                             torques={s: f[f"{prefix}/{s}"] for s in SIGNALS}, move_starts=f[f"{prefix}/move_starts"])
+                             torques={s: f[f"{prefix}/{s}"] for s in SIGNAL_PORTS}, move_starts=f[f"{prefix}/move_starts"])
 
         traces = []
         for i, case in enumerate(cases):
             contact = float(f[f"trace{i}/first_contact_s"])
             traces.append(Trace(case=case.name, time=f[f"trace{i}/time"],
-                                torques={s: f[f"trace{i}/{s}"] for s in SIGNALS},
+                                torques={s: f[f"trace{i}/{s}"] for s in SIGNAL_PORTS},
                                 bend_deg=f[f"trace{i}/bend_deg"], left_gap=f[f"trace{i}/left_gap"],
                                 force_n=f[f"trace{i}/force_n"], first_contact_s=None if np.isnan(contact) else contact))
         return Dataset(free("cal"), [free(f"held{i}") for i in range(len(meta["held_out"]))], list(cases), traces, meta)
@@ -667,7 +486,7 @@ def in_diagram(scenario: Scenario, data: Dataset, spec: DetectorSpec, n: int, re
 
 def in_diagram_free_space(scenario: Scenario, model: BackgroundModel, seed: int, moves: int) -> dict:
     """Calibration-kind moves in mid-air (another seed) with the detector in the station: how many it stops."""
-    station = _station(mid_air(scenario), model)
+    station = _station(CARD_SWIPE.mid_air(scenario), model)
     plan = calibration_moves(station, np.random.default_rng(seed), count=moves + 1)
     simulator = make_simulator(station, plan[0][0], seed=seed)
     context = simulator.get_mutable_context()
