@@ -1,4 +1,10 @@
-"""`cardswipe`: a thin command line over the library. Every verb is one or two library calls."""
+"""`cardswipe`: a thin command line over the library. Every verb is one or two library calls.
+
+Why it is longer than 400 lines: it is one verb per paper step (about twenty), each a parser entry and a few
+lines of library calls; splitting the parser from the commands would only make every verb live in two files.
+Why its verbs import the library inside the function: `cardswipe --help` and a refused argument (exit 2) must
+not wait for Ray, scikit-learn and Meshcat, which only the verbs that use them load.
+"""
 
 import argparse
 import importlib.metadata
@@ -196,7 +202,6 @@ def _detection_event(model, args):
     from cardswipe_drake.runs.simulation import plan_motion, run_plan
     from cardswipe_drake.station.build import build_station
     station = build_station(_load(args), detector=model)
-    context = None
     plan = plan_motion(station, "press-wall")
     from cardswipe_drake.runs.simulation import make_simulator
     simulator = make_simulator(station, plan.q_initial)
@@ -506,6 +511,11 @@ def build_parser() -> argparse.ArgumentParser:
     _scenario_args(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of YAML (show) or of a table (keys)")
     p.set_defaults(run=cmd_scenario)
+
+    p = _verb(verbs, "tasks", "the tasks the framework knows (the scenario's `task`), their phases and conditions",
+              _example("cardswipe tasks", "cardswipe tasks --json"))
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(run=cmd_tasks)
     return parser
 
 
@@ -533,6 +543,23 @@ def cmd_scenario(args) -> int:
         unit = f" [{row['unit']}]" if row["unit"] else ""
         print(f"{row['key']} ({row['type']}) = {row['default']!r}{unit}\n    accepts {row['accepts']}"
               + (f"\n    {row['comment']}" if row["comment"] else ""))
+    return 0
+
+
+def cmd_tasks(args) -> int:
+    from cardswipe_drake.tasks import TASKS
+    rows = [dict(name=task.name, phases=list(task.phases), straight_phases=sorted(task.straight_phases()),
+                 conditions={experiment: {name: c.target_rate for name, c in conditions.items()}
+                             for experiment, conditions in task.conditions().items()})
+            for task in TASKS.values()]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for row in rows:
+        print(f"{row['name']}: phases {' -> '.join(row['phases'])} (straight: {', '.join(row['straight_phases'])})")
+        for experiment, targets in row["conditions"].items():
+            rates = ", ".join(f"{name} {rate:.2f}" if rate is not None else name for name, rate in targets.items())
+            print(f"  {experiment}: {rates}")
     return 0
 
 

@@ -137,12 +137,6 @@ FIELD_SPECS = {
     "detector.delta": FieldSpec("1/(N m)", high=1e6, **_STRICTLY_POSITIVE),
     "detector.components": FieldSpec("", 1, 7, integer=True),
     "detector.signal": FieldSpec(choices=("measured", "residual")),
-    "station.oracle": FieldSpec(choices=(False, True), expected="true or false"),
-    "station.sequencer": FieldSpec(choices=(False, True), expected="true or false"),
-    "station.contact_monitor": FieldSpec(choices=(False, True), expected="true or false"),
-    "station.contact_visualization": FieldSpec(choices=(False, True), expected="true or false"),
-    "station.inspection": FieldSpec(choices=(False, True), expected="true or false"),
-    "station.view": FieldSpec(choices=("reader", "slot")),
     "sequencer.move_duration.start": FieldSpec("s", high=60.0, **_STRICTLY_POSITIVE),
     "sequencer.move_duration.insert": FieldSpec("s", high=60.0, **_STRICTLY_POSITIVE),
     "sequencer.move_duration.slide": FieldSpec("s", high=60.0, **_STRICTLY_POSITIVE),
@@ -160,6 +154,12 @@ FIELD_SPECS = {
     "anchors.slide_half_width": _m(high=0.1),
     "anchors.slide_z_low": FieldSpec("m above the slot floor", -0.1, 0.1),
     "anchors.slide_z_high": FieldSpec("m above the slot floor", -0.1, 0.1),
+    "station.oracle": FieldSpec(choices=(False, True), expected="true or false"),
+    "station.sequencer": FieldSpec(choices=(False, True), expected="true or false"),
+    "station.contact_monitor": FieldSpec(choices=(False, True), expected="true or false"),
+    "station.contact_visualization": FieldSpec(choices=(False, True), expected="true or false"),
+    "station.inspection": FieldSpec(choices=(False, True), expected="true or false"),
+    "station.view": FieldSpec(choices=("reader", "slot")),
 }
 
 

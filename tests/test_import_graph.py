@@ -94,6 +94,21 @@ def test_the_parser_resolves_relative_and_absolute_imports(tmp_path):
 
 def test_the_package_has_no_import_cycle():
     graph = _graph()
-    assert "scenario" in graph and "sequencing.anchors" in graph["runs.trials"] | graph["runs.preflight"], \
-        "the parser sees the imports"
+    assert "scenario" in graph and "sequencing.anchors" in graph["tasks.card_swipe"], "the parser sees the imports"
+    assert "tasks" in graph["station.build"], "the parser sees `from cardswipe_drake.tasks import get_task`"
     assert _cycle(graph) is None, " -> ".join(_cycle(graph))
+
+
+def test_package_modules_import_each_other_at_module_level():
+    """No function-local import between package modules (they hid the old cycles), except in cli.py, whose verbs
+    load the library when they run (its docstring says why)."""
+    local = []
+    for name, path in _modules().items():
+        if name == "cli":
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        top = {id(node) for node in tree.body}
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Import, ast.ImportFrom)) and id(node) not in top and _targets(node, path, _modules()):
+                local.append(f"{name}:{node.lineno}")
+    assert not local, local

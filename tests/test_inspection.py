@@ -10,7 +10,7 @@ from cardswipe_drake.experiments import runner as experiments
 from cardswipe_drake.experiments.memory import rebuild_models
 from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.runs import trials
-from cardswipe_drake.station.inspection import VIEWS, bend_colour, view_pose
+from cardswipe_drake.station.inspection_scene import VIEWS, bend_colour, view_pose
 from cardswipe_drake.scenario import load_scenario, scenario_to_yaml
 from cardswipe_drake.runs.simulation import make_simulator, plan_motion, run_plan
 from cardswipe_drake.station.build import build_station

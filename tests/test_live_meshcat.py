@@ -9,7 +9,7 @@ import sys
 import numpy as np
 from browser import MeshcatBrowser
 
-from cardswipe_drake.station.inspection import view_pose
+from cardswipe_drake.station.inspection_scene import view_pose
 from cardswipe_drake.scenario import load_scenario
 from cardswipe_drake.station.sliders import view_with_sliders
 from cardswipe_drake.world.workcell import reader_pose

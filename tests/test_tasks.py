@@ -1,6 +1,8 @@
 """The Task interface (tasks/base.py) and the card-swipe task on it: the registry, the hooks' handles on a real
 MultibodyPlant, the oracle's and damage monitor's interface ports from fixed inputs, and the conditions."""
 
+import json
+
 import numpy as np
 import pytest
 from pydrake.multibody.parsing import Parser
@@ -8,6 +10,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from cardswipe_drake.cli import main
 from cardswipe_drake.experiments.conditions import CONDITIONS, PAPER_RESULTS
 from cardswipe_drake.scenario import ScenarioError, load_scenario
 from cardswipe_drake.station.build import build_station
@@ -106,3 +109,13 @@ def test_the_damage_monitor_flags_a_card_bent_beyond_the_limit_and_says_so(stati
     assert _monitor_outputs(station, 0.0) == (0.0, "")
     assert _monitor_outputs(station, 0.5 * limit / hinges) == (0.0, "")
     assert _monitor_outputs(station, 2.0 * limit / hinges) == (1.0, "bent")
+
+
+def test_cardswipe_tasks_lists_each_task_with_its_phases_and_target_rates(capsys):
+
+    assert main(["tasks", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [row["name"] for row in rows] == list(TASKS)
+    card = rows[0]
+    assert card["phases"] == list(CARD_SWIPE.phases)
+    assert card["conditions"]["exp2"]["bottom-up"] == PAPER_RESULTS["exp2"]["bottom-up"]

@@ -13,12 +13,12 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
-from pydrake.systems.framework import DiagramBuilder
 from tqdm import tqdm
 
 from cardswipe_drake.world.poses import card_pose_in_world, polyline_trajectory, solve_card_pose, straight_line_trajectory
 from cardswipe_drake.world.robot import WAM_HOME
 from cardswipe_drake.scenario import Scenario, apply_override
+from cardswipe_drake.station.visualization import meshcat_recording
 
 MOTIONS = ("hold", "free-swipe", "slot-swipe", "press-wall")
 SETTLE_TIME = 0.2  # s before a motion starts, so every run begins at rest
@@ -174,7 +174,6 @@ def run_plan(station, plan: MotionPlan, progress: bool = False, record_html: Opt
     moves = station.move_source
     if plan.trajectory is not None:
         moves.SetTrajectory(moves.GetMyMutableContextFromRoot(context), plan.trajectory)
-    from cardswipe_drake.station.visualization import meshcat_recording
     decorate = inspector.decorate_replay if inspector is not None else None
     with meshcat_recording(station.meshcat, record_html, decorate=decorate):
         wall_start = time.perf_counter()

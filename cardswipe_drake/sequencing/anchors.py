@@ -64,7 +64,7 @@ from typing import Dict, Optional
 import numpy as np
 from pydrake.geometry import Rgba
 
-from cardswipe_drake.world.poses import IkError, card_edge_in_reader, card_pose_in_world, solve_card_pose
+from cardswipe_drake.world.poses import IkError, card_pose_in_world, solve_card_pose
 from cardswipe_drake.world.robot import WAM_HOME
 from cardswipe_drake.scenario import AnchorError, AnchorsConfig, check_geometry
 

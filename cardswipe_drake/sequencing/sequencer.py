@@ -7,9 +7,7 @@ k-NN model and picks the next destination. It knows the task only through its po
 straight phases and path it is built with. One sequence run end to end is runs/sequence.py.
 """
 
-import dataclasses as dc
-import time
-from typing import Dict, Optional
+from typing import Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue

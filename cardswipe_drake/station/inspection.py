@@ -29,168 +29,23 @@ Stations get one only when they have a Meshcat (build_station), so trials that n
 before.
 """
 
-import atexit
-import hashlib
-import json
-import shutil
-import tempfile
-from pathlib import Path
 from typing import Dict, List, Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Box, Cylinder, Mesh, Meshcat, Rgba, Sphere
+from pydrake.geometry import Box, Cylinder, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from cardswipe_drake.reader.read_model import ReaderStatus
 from cardswipe_drake.world.card import card_frame
-from cardswipe_drake.reader.stripe import StripeSpec
-
-INSPECT_PREFIX = "/inspect"
-INSPECTION_PERIOD = 0.02  # s: 50 Hz is smooth to a person and costs a trial almost nothing (vs 500 Hz steps)
-
-# Camera positions and targets in the reader frame R (x_R up the slot, y_R across the gap, z_R out of the slot
-# toward the robot). "reader": beside and in front of the reader on the -y_R side, the side the card's bend
-# colours face (the stripe faces the other way) and the head's wall, 0.13 m from the slot so the whole card
-# and the reader fit. "slot": above the slot's top end looking down along it, a little off-axis (Meshcat's
-# camera keeps world z up, and x_R is world up) and on the side away from the hand.
-VIEWS = {
-    "reader": (np.array([0.042, -0.10, 0.085]), np.array([0.012, 0.0, 0.012])),
-    "slot": (np.array([0.10, -0.008, 0.014]), np.array([0.0, 0.0, 0.010])),
-}
-VIEW_BUTTONS = {"Reader view": "reader", "Slot view": "slot"}
-READER_OPACITY = 0.35  # the reader's walls, so the card and the head inside the 18 mm deep slot show through
-# The reader's visual geometry as MeshcatVisualizer names it (prefix "visual", scoped names split on "::"); the
-# property goes on the leaves, since a replay sets a group's properties before its children exist.
-READER_VISUALS = tuple(f"/drake/visual/card_reader/reader_body/card_reader/{name}_visual"
-                       for name in ("base", "wall_minus", "wall_plus"))
-
-DETECTOR_RED = Rgba(0.90, 0.05, 0.05, 1.0)
-MARKER_MAGENTA = Rgba(1.0, 0.0, 0.85, 1.0)  # not the red of the card it marks
-READ_GREEN = Rgba(0.10, 0.80, 0.20, 0.8)
-FAILED_RED = Rgba(0.90, 0.10, 0.10, 0.8)
-HEAD_IDLE = Rgba(1.00, 0.75, 0.10, 0.45)
-TRACK_CYAN = Rgba(0.10, 0.75, 0.90, 1.0)
-PHASE_COLOURS = {"start": Rgba(0.2, 0.4, 1.0, 0.18), "insert": Rgba(1.0, 0.55, 0.1, 0.22),
-                 "slide": Rgba(0.2, 0.8, 0.3, 0.22)}
-_BEND_FLAT = np.array([0.25, 0.45, 0.95])
-_BEND_LIMIT = np.array([1.00, 0.70, 0.05])
-_BEND_BEYOND = np.array([0.35, 0.05, 0.40])
-_SKIN = 0.05e-3  # m: overlay thickness, and its standoff from the card's face
-MARKER_RADIUS = 3.5e-3
-PIN_LENGTH = 0.035  # m: the marker's pin, out of the slot along z_R, so a marker deep in the gap shows
-TRIAD_LENGTH, TRIAD_RADIUS = 0.02, 0.6e-3
+from cardswipe_drake.station.inspection_scene import (
+    DETECTOR_RED, FAILED_RED, FRAMED, HEAD_IDLE, INSPECTION_PERIOD, INSPECT_PREFIX, LABEL_HEIGHT, MARKER_MAGENTA,
+    MARKER_RADIUS, PHASE_COLOURS, PIN_LENGTH, READER_OPACITY, READER_VISUALS, READ_GREEN, RECORDING, R_RL, SKIN,
+    TRACK_CYAN, TRIAD_LENGTH, TRIAD_RADIUS, VIEWS, add_replay_label, add_view_buttons, bend_colour, frame_camera,
+    poll_view_buttons, rgba_list, rotation_angle, safe_name, text_label_mesh, three_js_position, view_pose)
 
 
-# Meshcats whose recording is on (visualization.meshcat_recording tells): colours are animated through the
-# recording itself, since Meshcat's "color" property is not an animatable track (three.js binds the track to
-# the path's group, which has no colour); the mesh's "material.color" is.
-_RECORDING: set = set()
-_FRAMED: Dict[int, str] = {}  # id(meshcat) -> the view its camera was last framed on by an inspector
-
-
-def recording_started(meshcat: Meshcat) -> None:
-    _RECORDING.add(id(meshcat))
-
-
-def recording_stopped(meshcat: Meshcat) -> None:
-    _RECORDING.discard(id(meshcat))
-
-
-# A label's frame L in R: the text along -z_R (left to right seen from the reader view's -y_R side), its top
-# up the slot (x_R, world up), facing -y_R.
-_R_RL = RotationMatrix(np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]))
-_LABEL_DIR: Dict[str, str] = {}  # "dir" -> this process's folder of label meshes (OBJ, MTL, PNG)
-LABEL_HEIGHT = 0.006  # m: a label's height in the scene (its width follows the text)
-
-
-def text_label_mesh(text: str, background: Rgba) -> Mesh:
-    """A flat textured quad showing `text` (white on `background`), for Meshcat, which draws no text itself.
-
-    The quad lies in its frame's x-z plane facing -y, the text along +x and its top toward +z; the files live
-    in a temporary folder for the process (Meshcat reads them when the object is set, and replays embed them)."""
-    folder = _LABEL_DIR.get("dir")
-    if folder is None:
-        folder = _LABEL_DIR["dir"] = tempfile.mkdtemp(prefix="cardswipe-labels-")
-        atexit.register(shutil.rmtree, folder, ignore_errors=True)  # Meshcat has read them by then
-    rgb = (background.r(), background.g(), background.b())
-    stem = "label_" + hashlib.sha1(f"{text}|{rgb}".encode()).hexdigest()[:16]
-    obj = Path(folder) / f"{stem}.obj"
-    if not obj.exists():
-        # matplotlib only here: a run without labels does not pay for its import.
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-        width_px = 256
-        while width_px < 19 * len(text) + 24 and width_px < 2048:
-            width_px *= 2  # power-of-two textures (a 400 x 100 one rendered black in headless chromium)
-        figure = Figure(figsize=(width_px / 100, 0.64), dpi=100, facecolor=rgb)
-        FigureCanvasAgg(figure)
-        figure.text(0.5, 0.5, text, ha="center", va="center", fontsize=22, color="white", family="monospace",
-                    weight="bold")
-        figure.savefig(Path(folder) / f"{stem}.png", facecolor=rgb, format="png")
-        w, h = LABEL_HEIGHT * width_px / 64, LABEL_HEIGHT
-        (Path(folder) / f"{stem}.mtl").write_text(f"newmtl label\nKd 1 1 1\nmap_Kd {stem}.png\n")
-        obj.write_text(f"mtllib {stem}.mtl\n"
-                       f"v {-w / 2} 0 {-h / 2}\nv {w / 2} 0 {-h / 2}\nv {w / 2} 0 {h / 2}\nv {-w / 2} 0 {h / 2}\n"
-                       "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 -1 0\nusemtl label\nf 1/1/1 2/2/1 3/3/1 4/4/1\n")
-    return Mesh(str(obj))
-
-
-def view_pose(X_WR: RigidTransform, view: str = "reader"):
-    """(camera position, target) in the world for a preset view of the reader at X_WR."""
-    if view not in VIEWS:
-        raise ValueError(f"--view {view!r}: expected one of {', '.join(VIEWS)}")
-    camera_R, target_R = VIEWS[view]
-    return X_WR @ camera_R, X_WR @ target_R
-
-
-def frame_camera(meshcat: Meshcat, X_WR: RigidTransform, view: str = "reader") -> None:
-    """Points Meshcat's camera at the reader and the card (one of VIEWS)."""
-    camera, target = view_pose(X_WR, view)
-    meshcat.SetCameraPose(camera, target)
-
-
-def three_js_position(p_W) -> List[float]:
-    """A Drake world point in the browser's three.js coordinates (Meshcat turns Drake's z-up into y-up), as
-    `viewer.controls.target` and the camera position hold them."""
-    x, y, z = (float(v) for v in p_W)
-    return [x, z, -y]
-
-
-def add_view_buttons(meshcat: Meshcat) -> Dict[str, int]:
-    """Meshcat buttons that switch the live view; returns their click counts so far (see poll_view_buttons)."""
-    for name in VIEW_BUTTONS:
-        meshcat.AddButton(name)
-    return {name: meshcat.GetButtonClicks(name) for name in VIEW_BUTTONS}
-
-
-def poll_view_buttons(meshcat: Meshcat, X_WR: RigidTransform, clicks: Dict[str, int]) -> None:
-    """Reframes the camera for a view button clicked since the last poll (clicks is updated in place)."""
-    for name, view in VIEW_BUTTONS.items():
-        n = meshcat.GetButtonClicks(name)
-        if n != clicks.get(name, 0):
-            clicks[name] = n
-            frame_camera(meshcat, X_WR, view)
-
-
-def bend_colour(bend_rad: float, max_bend_rad: float) -> Rgba:
-    """Blue for a flat segment, amber at the damage threshold (linearly between), dark purple beyond it."""
-    fraction = bend_rad / max_bend_rad
-    rgb = _BEND_BEYOND if fraction > 1.0 else (1 - fraction) * _BEND_FLAT + fraction * _BEND_LIMIT
-    return Rgba(*rgb, 1.0)
-
-
-def _rotation_angle(R: np.ndarray) -> float:
-    return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
-
-
-def _rgba_list(c: Rgba) -> List[float]:
-    return [c.r(), c.g(), c.b(), c.a()]
-
-
-def _safe_name(text: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in text)
 
 
 class TrialInspector(LeafSystem):
@@ -297,10 +152,10 @@ class TrialInspector(LeafSystem):
         self._reset_memory()
         self._initialized = True
         m.Delete(INSPECT_PREFIX)
-        if _FRAMED.get(id(m)) != self._view:
+        if FRAMED.get(id(m)) != self._view:
             # Once per Meshcat and view: a person watching trial after trial keeps the camera they moved.
             frame_camera(m, self._X_WR, self._view)
-            _FRAMED[id(m)] = self._view
+            FRAMED[id(m)] = self._view
         if self._with_buttons:
             self._clicks = add_view_buttons(m)
         c = self._scenario.card
@@ -310,15 +165,15 @@ class TrialInspector(LeafSystem):
             (x0, x1), (z0, z1) = seg.x_range, seg.z_range
             p_CBo = np.array(seg.p_CBo)
             path = f"{INSPECT_PREFIX}/card_bend/{seg.name}"
-            m.SetObject(path, Box(x1 - x0, _SKIN, z1 - z0), bend_colour(0.0, self._max_bend))
-            centre_C = np.array([(x0 + x1) / 2, -(c.thickness / 2 + _SKIN), (z0 + z1) / 2])
+            m.SetObject(path, Box(x1 - x0, SKIN, z1 - z0), bend_colour(0.0, self._max_bend))
+            centre_C = np.array([(x0 + x1) / 2, -(c.thickness / 2 + SKIN), (z0 + z1) / 2])
             self._skins.append((path, seg.body_index, RigidTransform(centre_C - p_CBo)))
             s = self._stripe
             a, b = max(x0, s.region_start_x), min(x1, s.region_end_x)
             if a < b and z0 <= s.track_z <= z1:
                 path = f"{INSPECT_PREFIX}/stripe_track/{seg.name}"
-                m.SetObject(path, Box(b - a, _SKIN, s.track_width), TRACK_CYAN)
-                centre_C = np.array([(a + b) / 2, s.face_y + _SKIN, s.track_z])
+                m.SetObject(path, Box(b - a, SKIN, s.track_width), TRACK_CYAN)
+                centre_C = np.array([(a + b) / 2, s.face_y + SKIN, s.track_z])
                 self._tracks.append((path, seg.body_index, RigidTransform(centre_C - p_CBo)))
         # The head's window: the head's 3 mm along the slot, the track centre's allowed offset up and down,
         # and the largest stripe gap the head reads through, from the wall into the gap.
@@ -340,7 +195,7 @@ class TrialInspector(LeafSystem):
         for name, height in (("reader_verdict", 1.4 * LABEL_HEIGHT), ("move_label", 2.8 * LABEL_HEIGHT),
                              ("detector_label", 4.2 * LABEL_HEIGHT)):
             m.SetTransform(f"{INSPECT_PREFIX}/{name}", self._X_WR @ RigidTransform(
-                _R_RL, [r.body_length / 2 + height, -r.body_width / 2, r.depth]))
+                R_RL, [r.body_length / 2 + height, -r.body_width / 2, r.depth]))
         for path in (f"{INSPECT_PREFIX}/detector/marker", f"{INSPECT_PREFIX}/destination"):
             self._set_visible(path, False, None)
 
@@ -354,12 +209,12 @@ class TrialInspector(LeafSystem):
 
     def _set_colour(self, path: str, colour: Rgba, t: float) -> None:
         """The colour of the object at `path`: live when it changes, and keyed in a recording at every call."""
-        rgba = _rgba_list(colour)
+        rgba = rgba_list(colour)
         last = self._colours.get(path)
         if last is None or max(abs(a - b) for a, b in zip(last, rgba)) > 0.01:
             self._meshcat.SetProperty(path, "color", rgba)
             self._colours[path] = rgba
-        if id(self._meshcat) in _RECORDING:
+        if id(self._meshcat) in RECORDING:
             recording = self._meshcat.get_mutable_recording()
             recording.SetProperty(recording.frame(t), f"{path}/<object>", "material.color", rgba[:3])
 
@@ -405,11 +260,11 @@ class TrialInspector(LeafSystem):
             X_WB = poses[index]
             m.SetTransform(path, X_WB @ X_B_skin, t)
             colour = DETECTOR_RED if latched else bend_colour(
-                _rotation_angle(R_top.T @ X_WB.rotation().matrix()), self._max_bend)
+                rotation_angle(R_top.T @ X_WB.rotation().matrix()), self._max_bend)
             self._set_colour(path, colour, t)
         for path, index, X_B_track in self._tracks:
             m.SetTransform(path, poses[index] @ X_B_track, t)
-        if id(m) in _RECORDING:
+        if id(m) in RECORDING:
             # Visibility tracks of a recording are keyed every frame: a key only at changes would be missing for
             # the frames before the recording's first change (live, each change was sent when it happened).
             for path, visible in self._visible.items():
@@ -462,11 +317,10 @@ class TrialInspector(LeafSystem):
 
     def _show_verdict(self, label: Optional[str], t: float) -> None:
         """The head window and a label object named by the verdict (read, or the failure's reason)."""
-        m = self._meshcat
         colour = HEAD_IDLE if label is None else READ_GREEN if label == "read" else FAILED_RED
         self._set_colour(f"{INSPECT_PREFIX}/head_window", colour, t)
         text = "reader: no verdict yet" if label is None else f"reader: {label}"
-        self._show_label("reader_verdict", "none" if label is None else _safe_name(label), text,
+        self._show_label("reader_verdict", "none" if label is None else safe_name(label), text,
                          Rgba(0.45, 0.35, 0.05, 1.0) if label is None else colour, t)
 
     def _show_label(self, group: str, name: str, text: str, background: Rgba, t: float) -> None:
@@ -475,7 +329,7 @@ class TrialInspector(LeafSystem):
         if path not in self._visible:
             self._meshcat.SetObject(path, text_label_mesh(text, Rgba(background.r(), background.g(),
                                                                      background.b(), 1.0)), Rgba(1, 1, 1, 1))
-            if id(self._meshcat) in _RECORDING:
+            if id(self._meshcat) in RECORDING:
                 # A replay holds every object from its start: hidden until now (a visibility track holds its
                 # first key's value before it, so the key at frame 0 is needed).
                 self._meshcat.get_mutable_recording().SetProperty(0, path, "visible", False)
@@ -501,66 +355,3 @@ class TrialInspector(LeafSystem):
     def decorate_replay(self, page: str) -> str:
         """The StaticHtml() page with the trial's label (see the module docstring) added before </body>."""
         return add_replay_label(page, self.summary())
-
-
-_LABEL_HTML = """
-<div id="cardswipe-label" style="position:absolute;left:8px;top:8px;z-index:10;max-width:40%;
- font:12px/1.35 monospace;color:#111;background:rgba(255,255,255,0.85);padding:6px 8px;border-radius:4px">
- <div id="cardswipe-title" style="font-weight:bold"></div>
- <div id="cardswipe-now"></div>
- <div><button id="cardswipe-view-reader">Reader view</button> <button id="cardswipe-view-slot">Slot view</button></div>
- <details open><summary>move boundaries (click to seek)</summary><ol id="cardswipe-moves" start="0"
-  style="margin:2px 0;padding-left:20px"></ol></details>
-</div>
-<script>
-(() => {
-  const data = __DATA__;
-  // The animation's own clock (the Animations panel's "time" is updated only while it plays).
-  const now = () => (viewer.animator && viewer.animator.actions.length) ? viewer.animator.actions[0].time : 0;
-  const seek = (t) => { viewer.animator.pause(); viewer.animator.seek(t); viewer.animator.display_progress(t); };
-  window.cardswipe = {data, seek, now};
-  const esc = (s) => String(s).replace(/[&<>"]/g, (c) => ({"&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;"}[c]));
-  const info = Object.entries(data.trial).map(([k, v]) => `${k} ${v}`).join(" · ");
-  document.getElementById("cardswipe-title").innerHTML = esc(info || "cardswipe replay");
-  const list = document.getElementById("cardswipe-moves");
-  data.timeline.forEach((m, i) => {
-    const li = document.createElement("li");
-    const a = document.createElement("a");
-    a.href = "#"; a.textContent = `${m.t.toFixed(2)} s  ${m.label}`;
-    a.onclick = (e) => { e.preventDefault(); seek(m.t); };
-    li.appendChild(a); list.appendChild(li);
-  });
-  const setView = (name) => {
-    const [camera, target] = data.views[name];
-    viewer.set_property(["Cameras", "default", "rotated", "<object>"], "position", camera);
-    viewer.set_camera_target(target);
-    viewer.set_dirty();
-  };
-  document.getElementById("cardswipe-view-reader").onclick = () => setView("reader");
-  document.getElementById("cardswipe-view-slot").onclick = () => setView("slot");
-  const last = (items, t) => items.filter((x) => x.t <= t + 1e-6).pop();
-  const tick = () => {
-    const t = now();
-    const move = last(data.timeline, t), verdict = last(data.verdicts, t), fired = last(data.firings, t);
-    const parts = [`t ${t.toFixed(2)} s`, move ? move.label : "start"];
-    if (fired && (!move || fired.t >= move.t)) parts.push("DETECTOR FIRED");
-    if (verdict && (!move || verdict.t >= move.t - 1e-6)) parts.push(`reader: ${verdict.verdict}`);
-    document.getElementById("cardswipe-now").textContent = parts.join(" · ");
-    Array.from(list.children).forEach((li, i) => {
-      li.style.fontWeight = (move && data.timeline[i] === move) ? "bold" : "normal";
-    });
-    document.title = `${info ? info + " | " : ""}${parts.join(" · ")}`;
-  };
-  setInterval(tick, 100);
-  tick();
-})();
-</script>
-"""
-
-
-def add_replay_label(page: str, summary: dict) -> str:
-    """Adds the trial label and its scripts to a Meshcat StaticHtml() page (see TrialInspector.summary)."""
-    data = json.dumps(summary).replace("</", "<\\/")  # no early end of the <script> element
-    block = _LABEL_HTML.replace("__DATA__", data)
-    head, sep, tail = page.rpartition("</body>")
-    return head + block + sep + tail if sep else page + block

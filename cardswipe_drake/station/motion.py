@@ -7,7 +7,7 @@ through state output ports, so the controller reads it without any Python call.
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 from pydrake.trajectories import PiecewisePolynomial
 
 _HOLD, _MIN_JERK, _POLYNOMIAL, _PATH = 0.0, 1.0, 2.0, 3.0

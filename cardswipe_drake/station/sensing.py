@@ -9,7 +9,6 @@ built from Drake's C++ primitives, so it costs no Python time inside the 2 ms lo
 
 import dataclasses as dc
 
-import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import DiagramBuilder, OutputPort

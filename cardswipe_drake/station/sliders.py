@@ -10,7 +10,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 
 from cardswipe_drake.station.build import add_models
-from cardswipe_drake.station.inspection import add_view_buttons, frame_camera, poll_view_buttons
+from cardswipe_drake.station.inspection_scene import add_view_buttons, frame_camera, poll_view_buttons
 from cardswipe_drake.station.visualization import start_meshcat
 from cardswipe_drake.world.card import card_frame
 from cardswipe_drake.world.robot import WAM_HOME

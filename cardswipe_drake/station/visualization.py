@@ -4,11 +4,11 @@ import contextlib
 import shutil
 import subprocess
 from pathlib import Path
-from typing import Optional
+
 
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from cardswipe_drake.station.inspection import recording_started, recording_stopped
+from cardswipe_drake.station.inspection_scene import recording_started, recording_stopped
 
 
 def start_meshcat(port=None) -> Meshcat:

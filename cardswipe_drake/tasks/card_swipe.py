@@ -16,7 +16,6 @@ import dataclasses as dc
 from typing import Dict, FrozenSet
 
 import numpy as np
-from pydrake.systems.primitives import MatrixGain
 
 from cardswipe_drake.experiments.conditions import CONDITIONS, Condition
 from cardswipe_drake.reader.oracle import CardReaderOracle

@@ -27,8 +27,8 @@ from pydrake.geometry import (AddCompliantHydroelasticProperties, AddRigidHydroe
                               ProximityProperties)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
-from pydrake.multibody.tree import (JointActuatorIndex, ModelInstanceIndex, PdControllerGains, RevoluteJoint,
-                                    SpatialInertia, UnitInertia, WeldJoint)
+from pydrake.multibody.tree import (
+    ModelInstanceIndex, PdControllerGains, RevoluteJoint, SpatialInertia, UnitInertia, WeldJoint)
 
 from cardswipe_drake.scenario import CardConfig
 
