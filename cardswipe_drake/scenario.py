@@ -1,5 +1,9 @@
 """The Scenario: every physical and experimental parameter of a run, as one dataclass tree.
 
+Why one module of about 460 lines: the tree is the single source of parameters and `cardswipe scenario keys`
+reads the fields' comments from its source; its loading and checks are the other half (the ranges themselves are
+scenario_fields.py).
+
 Loaded from YAML with pydrake's `yaml_load_typed` (Drake's convention, as in examples/hardware_sim):
 the packaged default_scenario.yaml first, then an optional user file on top of it, then `--set key=value`
 overrides on top of that. Every value is then range-checked, so a bad file fails here with the field's name

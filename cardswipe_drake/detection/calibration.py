@@ -2,9 +2,12 @@
 
 The reader is removed (its collision geometry is not registered, Fig. 3a) and the robot performs the
 sequencer's own kinds of movement with the card in its hand ("in the same spatial region where the card
-reader is placed"): minimum-jerk joint-space moves from the experiments' start configurations through start,
-insert and slide destinations drawn from the same anchor regions, and back, top-down and bottom-up, with the
-sequencer's durations. The torque signal is recorded at 500 Hz until n samples (the paper: 37790 = 75.58 s).
+reader is placed"): from the experiments' start configurations through start, insert and slide destinations
+drawn from the same anchor regions, and back, top-down and bottom-up, with the sequencer's durations; start moves
+minimum-jerk in joint space, inserts and slides (and their returns) along the straight line of the card's edge,
+as the sequencer moves them. The torque signal is recorded at 500 Hz until n samples (the paper: 37790 =
+75.58 s). The signal, delta and components are the scenario's `detector` section: in the default scenario the
+residual torque, delta 0.75 and 7 components (the paper's method is the measured torque, 1/4 and 2).
 """
 
 import dataclasses as dc
@@ -121,7 +124,8 @@ def start_move(station, context, destination, duration: float, straight: bool) -
 def calibrate(scenario: Scenario, samples: int = PAPER_SAMPLES, signal: Optional[str] = None,
               delta: Optional[float] = None, components: Optional[int] = None, progress: bool = True):
     """(BackgroundModel, CalibrationRun): the background model fitted on mid-air swipes. Signal, delta and
-    components default to the scenario's detector section (the paper's method: measured, 1/4, 2)."""
+    components default to the scenario's detector section (default scenario: residual, 0.75, 7; the paper's
+    method: measured, 1/4, 2)."""
     d = scenario.detector
     signal = d.signal if signal is None else signal
     run = record_free_space(scenario, samples, signal, progress)

@@ -1,5 +1,8 @@
 """The trial store: one SQLite file (`trials.sqlite`) per output folder.
 
+Why one module of about 500 lines: it is one file format (the schema, the record's fields, their JSON, the
+transactional writes, the reads and the CSV export and restore), which must change together.
+
 Each finished trial is written in a single transaction the moment it completes, so a run that
 is killed loses at most the trial in progress, and a restarted run asks `completed(condition)`
 which trial indices to skip. Nested data (joint vectors, extras, metadata) is JSON, never

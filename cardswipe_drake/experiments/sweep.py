@@ -1,5 +1,8 @@
 """Parameter sweeps: the paper's experiments at many scenario points, on the process pool or on Ray.
 
+Why one module of about 430 lines: the points, their seeds, the units of work, resume and the driver share one
+store and one lock; the Ray engine, the store and the report are modules of their own (sweep_*.py).
+
 A sweep point is a set of scenario overrides ("reader.gap" -> 0.0014, ...), from a full-factorial grid
 (`grid_points`) or a list (`load_points_file`). The unit of work is one (point, condition): its trials run in
 order in one process because the robot learns from one trial to the next (experiments.py), and the units are

@@ -1,5 +1,8 @@
 """The behavioural sequencer of paper §V / Fig. 6, free of physics.
 
+Why one module of about 460 lines: the rules are one state machine over one sequence's moves, and about a third
+of it is the checks of its inputs with their messages.
+
 A sequence is a chain of phases (Exp 2: start, insert, slide; Exp 1: slide only). Each phase is
 one movement to a destination that the phase's `PhaseModel` picks from 1000 fresh candidates
 sampled between the phase's four anchors. The planner is told the outcome of every move and
