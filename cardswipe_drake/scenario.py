@@ -261,6 +261,19 @@ def load_scenario(path: Optional[str | Path] = None, overrides: Optional[List[st
     return scenario
 
 
+def scenario_from_yaml(text: str, where: str = "YAML text") -> Scenario:
+    """A whole scenario from YAML text (what scenario_to_yaml wrote: a run's stored scenario, a worker's copy),
+    through the same checks as load_scenario: known keys, kinds, ranges, then validate."""
+    data = _parse_yaml(text, where)
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario {where}: the top level is {_plain_kind(data)}; expected a mapping of "
+                            "scenario keys")
+    _check_tree(data, Scenario(), "", where)
+    scenario = _load_yaml(Scenario, data=text, defaults=Scenario(), where=where)
+    validate(scenario)
+    return scenario
+
+
 def apply_override(scenario: Scenario, override: str) -> Scenario:
     """Applies one "a.b.c=value" override (value in YAML syntax, e.g. reader.gap=0.0015)."""
     key, sep, value = override.partition("=")

@@ -13,11 +13,10 @@ import json
 import sys
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_load_typed
 
 from cardswipe_drake.experiments.destinations import load_destinations, plot_destination_map
 from cardswipe_drake.experiments.records import META_SCENARIO_YAML, TrialStore
-from cardswipe_drake.scenario import Scenario, validate, with_station
+from cardswipe_drake.scenario import scenario_from_yaml, with_station
 from cardswipe_drake.station.build import build_station
 
 
@@ -30,8 +29,7 @@ def main() -> int:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     with TrialStore(Path(args.run) / "trials.sqlite") as store:
-        scenario = yaml_load_typed(schema=Scenario, data=store.get_meta(META_SCENARIO_YAML))
-        validate(scenario)
+        scenario = scenario_from_yaml(store.get_meta(META_SCENARIO_YAML), f"stored in {args.run}")
         station = build_station(with_station(scenario, contact_monitor=False))
         maps = [load_destinations(store, station, c, args.phase) for c in args.condition]
     r, card = scenario.reader, scenario.card

@@ -2,7 +2,7 @@
 
 import pytest
 
-from cardswipe_drake.scenario import ScenarioError, load_scenario, scenario_to_yaml
+from cardswipe_drake.scenario import ScenarioError, load_scenario, scenario_from_yaml, scenario_to_yaml
 
 
 def test_default_scenario_is_the_papers_setup():
@@ -141,3 +141,15 @@ def test_scenario_keys_lists_every_key_with_type_default_unit_and_comment():
     assert "slot width" in gap["comment"] and "> 0" in gap["accepts"]
     assert rows["controller.kp"]["type"] == "list[float]" and len(rows["controller.kp"]["default"]) == 7
     assert "stick-slip" in rows["card.friction"]["comment"]  # a comment on the lines above the field
+
+
+def test_a_stored_scenario_reloads_through_the_same_checks():
+    """scenario_from_yaml (a worker's copy, a run's stored scenario) gives back the scenario, and refuses what
+    load_scenario refuses, naming the key."""
+
+    scenario = load_scenario(overrides=["reader.gap=0.0014", "station.sequencer=true"])
+    assert scenario_from_yaml(scenario_to_yaml(scenario)) == scenario
+    with pytest.raises(ScenarioError, match="reader.gapp"):
+        scenario_from_yaml("reader:\n  gapp: 0.001\n")
+    with pytest.raises(ScenarioError, match="reader.gap"):
+        scenario_from_yaml("reader:\n  gap: 0.0001\n")

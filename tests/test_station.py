@@ -5,7 +5,7 @@ import pytest
 
 from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
 from cardswipe_drake.world.robot import WAM_HOME
-from cardswipe_drake.scenario import load_scenario
+from cardswipe_drake.scenario import load_scenario, with_station
 from cardswipe_drake.runs.simulation import (SEATED_HEIGHT, SETTLE_TIME, MotionPlan, make_simulator, plan_motion,
                                         run_plan, scenario_for_motion)
 from cardswipe_drake.station.build import build_station
@@ -118,3 +118,12 @@ def test_abuse_neither_tunnels_nor_explodes(abuse):
     assert np.all(np.isfinite(v)) and np.abs(v).max() < 50.0, "no explosion"
     logs = station.logs(context)
     assert np.all(np.isfinite(logs["measured_torque"]))
+
+
+def test_a_station_without_the_contact_monitor_summarises_without_contact_statistics():
+    """The scenario's station section leaves the monitor out; the run summary says None rather than failing."""
+    station = build_station(with_station(load_scenario(), contact_monitor=False))
+    assert station.contact_monitor is None and "contact_stats" not in station.loggers
+    summary = run_plan(station, plan_motion(station, "hold", duration=0.02))
+    assert summary["peak_contact_force_n"] is None and summary["first_contact_time_s"] is None
+    assert summary["damaged"] is False

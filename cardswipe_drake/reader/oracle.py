@@ -18,6 +18,7 @@ from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSys
 
 from cardswipe_drake.reader.read_model import ReaderStatus, ReadModel
 from cardswipe_drake.reader.stripe import ReaderSpec, StripeSpec, _check
+from cardswipe_drake.world.workcell import head_position_in_reader
 
 _NAN = float("nan")
 
@@ -102,9 +103,9 @@ class CardReaderOracle(LeafSystem):
         X_WR = RigidTransform(X_WR)
         self._X_RW = _rows(X_WR.inverse())
         R_WR = X_WR.rotation().matrix()
-        self._p_WH = tuple(X_WR.multiply(np.array([0.0, reader.head_wall * reader.slot_gap / 2,
-                                                   reader.head_height])).tolist())
-        self._y_WH = tuple((R_WR[:, 1] * -reader.head_wall).tolist())
+        self._p_WH = tuple(X_WR.multiply(head_position_in_reader(reader.head_wall, reader.slot_gap,
+                                                                 reader.head_height)).tolist())
+        self._y_WH = tuple((R_WR[:, 1] * -reader.head_wall).tolist())  # y_H (workcell.head_pose_in_reader)
         self._x_WR = tuple(R_WR[:, 0].tolist())
         self._slot_half_length = reader.slot_length / 2
         self._slot_half_gap = reader.slot_gap / 2

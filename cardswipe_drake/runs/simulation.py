@@ -208,9 +208,12 @@ class SimulationDiverged(RuntimeError):
 
 
 def summarize(station, context, sim_time: float, wall_time: float) -> Dict:
-    """The run summary with stable snake_case keys (the CLI's --json)."""
+    """The run summary with stable snake_case keys (the CLI's --json). The contact statistics are None for a
+    station without the contact monitor (scenario station.contact_monitor = false)."""
     d = station.diagram
-    contact = d.GetOutputPort("contact_stats").Eval(context)
+    no_monitor = np.array([np.nan, np.nan, np.nan, np.nan, np.nan])
+    contact = no_monitor if station.contact_monitor is None else d.GetOutputPort("contact_stats").Eval(context)
+    monitored = station.contact_monitor is not None
     damage = d.GetOutputPort("damage").Eval(context)
     summary = dict(
         sim_time_s=float(sim_time),
@@ -218,9 +221,9 @@ def summarize(station, context, sim_time: float, wall_time: float) -> Dict:
         realtime_factor=float(sim_time / wall_time) if wall_time > 0 else float("inf"),
         time_step_s=station.scenario.time_step,
         contact_model=f"{station.scenario.contact_model} ({station.scenario.discrete_contact_approximation})",
-        hydroelastic_contact_steps=int(contact[0]),
-        point_contact_steps=int(contact[4]),
-        peak_contact_force_n=float(contact[1]),
+        hydroelastic_contact_steps=int(contact[0]) if monitored else None,
+        point_contact_steps=int(contact[4]) if monitored else None,
+        peak_contact_force_n=float(contact[1]) if monitored else None,
         first_contact_time_s=None if np.isnan(contact[2]) else float(contact[2]),
         max_bend_deg=dict(height=float(damage[1]), length=float(damage[2])),
         card_left_gap=bool(damage[3]),

@@ -16,13 +16,12 @@ record), so it is a setting of the process, not one of the stored options.
 from pathlib import Path
 from typing import Dict, Optional, Tuple
 
-from pydrake.common.yaml import yaml_load_typed
 
 from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.experiments.records import TrialRecord
 from cardswipe_drake.experiments.runner import RUN_FOLDER_OPTION
 from cardswipe_drake.runs.sequence import run_sequence
-from cardswipe_drake.scenario import Scenario, validate, with_station
+from cardswipe_drake.scenario import Scenario, scenario_from_yaml, with_station
 from cardswipe_drake.sequencing.planner import SequencePlanner
 from cardswipe_drake.station.build import build_station
 from cardswipe_drake.station.visualization import start_meshcat
@@ -94,8 +93,7 @@ class PhysicsTrialRunner:
 
 
 def make_runner(scenario_yaml: str, options: Optional[dict] = None) -> PhysicsTrialRunner:
-    scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
-    validate(scenario)
+    scenario = scenario_from_yaml(scenario_yaml, "handed to the trial runner")
     options = dict(options or {})
     # A detector model inside the run folder is stored relative to it, so the folder can be moved.
     folder = Path(options.pop(RUN_FOLDER_OPTION, "."))

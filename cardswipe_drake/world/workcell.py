@@ -42,12 +42,17 @@ def reader_pose(config: ReaderConfig) -> RigidTransform:
     return RigidTransform(R, config.slot_floor_position)
 
 
+def head_position_in_reader(head_wall: int, gap: float, head_height: float) -> np.ndarray:
+    """p_RH: the head's centre, on the surface of the wall at y_R = head_wall * gap / 2, head_height above the
+    slot floor. The one definition: the workcell draws the head there and the reader oracle reads from there."""
+    return np.array([0.0, head_wall * gap / 2, head_height])
+
+
 def head_pose_in_reader(config: ReaderConfig) -> RigidTransform:
-    """X_RH: on the head wall's surface, y_H pointing into the gap (toward the card)."""
-    y_wall = config.head_wall * config.gap / 2
+    """X_RH: on the head wall's surface, y_H pointing into the gap (toward the card): y_H = -head_wall * y_R."""
     # For the wall at -gap/2 the gap lies toward +y_R; keep x_H = x_R, so flip y and z together otherwise.
     R = RotationMatrix() if config.head_wall < 0 else RotationMatrix.MakeXRotation(np.pi)
-    return RigidTransform(R, [0.0, y_wall, config.head_height])
+    return RigidTransform(R, head_position_in_reader(config.head_wall, config.gap, config.head_height))
 
 
 def add_workcell(plant: MultibodyPlant, config: ReaderConfig) -> Workcell:
