@@ -103,7 +103,7 @@ class Condition:
     @property
     def label(self) -> str:
         """The paper's figure label, on one line."""
-        return PAPER_LABELS[f"exp{self.experiment}"][self.name].replace("\n", " ")
+        return PAPER_LABELS.get(f"exp{self.experiment}", {}).get(self.name, self.name).replace("\n", " ")
 
     def to_dict(self) -> dict:
         return {"key": self.key, "experiment": self.experiment, "name": self.name,

@@ -14,7 +14,7 @@ from cardswipe_drake.station.visualization import meshcat_recording
 
 def run_sequence(station, planner: SequencePlanner, q_start, time_limit: Optional[float] = None,
                  record_html: Optional[str] = None, seed: Optional[int] = None, realtime_rate: float = 0.0) -> Dict:
-    """Simulates one behavioural sequence on a station built with_sequencer=True, from rest at q_start,
+    """Simulates one behavioural sequence on a station built with the sequencer (station.sequencer), from rest at q_start,
     until the planner is done (or `time_limit` simulated seconds, a backstop behind the planner's bound).
     Returns the planner's result and what the physics saw (with the station's 500 Hz logs).
     `realtime_rate`: see simulation.make_simulator (1.0 to watch it live in Meshcat)."""
@@ -44,12 +44,20 @@ def run_sequence(station, planner: SequencePlanner, q_start, time_limit: Optiona
         wall = time.perf_counter() - wall
     oracle = station.oracle.system
     oracle_context = oracle.GetMyMutableContextFromRoot(context)
-    oracle.Finish(oracle_context)
-    status = oracle.GetStatus(oracle_context)
-    damage = station.diagram.GetOutputPort("damage").Eval(context)
-    reasons = [a.reason or "read" for a in status.attempts]
+    if hasattr(oracle, "GetStatus"):  # the card reader: every pass's verdict
+        oracle.Finish(oracle_context)  # an episode with no pass is a missed_slot (or incomplete)
+        status = oracle.GetStatus(oracle_context)
+        reasons = [a.reason or "read" for a in status.attempts]
+        reason = None if status.read else (status.last_reason or "missed_slot")
+    else:  # any task's oracle: its interface ports
+        reasons = []
+        reason = None if station.oracle.success.Eval(oracle_context)[0] > 0.5 else \
+            (station.oracle.reason.Eval(oracle_context) or "no_success")
+    if station.diagram.HasOutputPort("damage"):  # the card's bends and the gap
+        damage = station.diagram.GetOutputPort("damage").Eval(context)
+        max_bend, left_gap = float(max(damage[1], damage[2])), bool(damage[3])
+    else:
+        max_bend, left_gap = 0.0, False
     return dict(result=planner.result, timed_out=timed_out, sim_time_s=float(context.get_time()),
-                logs=station.logs(context),
-                wall_time_s=float(wall), max_bend_deg=float(max(damage[1], damage[2])),
-                card_left_gap=bool(damage[3]), reader_reasons=reasons,
-                reader_reason=None if status.read else (status.last_reason or "missed_slot"))
+                logs=station.logs(context), wall_time_s=float(wall), max_bend_deg=max_bend,
+                card_left_gap=left_gap, reader_reasons=reasons, reader_reason=reason)

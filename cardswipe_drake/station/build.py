@@ -40,6 +40,7 @@ from cardswipe_drake.station.motion import JointMoveSource
 from cardswipe_drake.station.sensing import SIGNAL_PORTS, add_torque_sensing
 from cardswipe_drake.tasks import get_task
 from cardswipe_drake.tasks.base import DamageHandles, OracleHandles, StationParts, Task, TaskModels
+from cardswipe_drake.tasks.card_swipe import CardSwipeModels
 from cardswipe_drake.world.card import X_GripCard, card_mass
 from cardswipe_drake.world.robot import WAM_HOME, add_wam_and_hand
 
@@ -198,7 +199,7 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         if config.contact_visualization:
             ContactVisualizer.AddToBuilder(builder, plant, meshcat,
                                            ContactVisualizerParams(newtons_per_meter=200.0, prefix="contact"))
-        if config.inspection:
+        if config.inspection and isinstance(models, CardSwipeModels):  # the inspector draws the card and reader
             inspector = builder.AddNamedSystem("inspector", TrialInspector(
                 meshcat, plant, models.card, scenario, models.workcell.X_WR, models.workcell.X_WH,
                 StripeSpec.from_config(scenario.card), view=config.view))
@@ -206,7 +207,7 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
             if det is not None:
                 builder.Connect(det.GetOutputPort("constrained"), inspector.GetInputPort("constrained"))
                 builder.Connect(det.GetOutputPort("first_detection_time"), inspector.GetInputPort("detection_time"))
-            if oracle is not None:
+            if oracle is not None and oracle.system.HasOutputPort("status"):
                 builder.Connect(oracle.system.GetOutputPort("status"), inspector.GetInputPort("reader_status"))
             if sequencer is not None:
                 builder.Connect(sequencer.GetOutputPort("move_command"), inspector.GetInputPort("move_command"))
@@ -221,7 +222,8 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     builder.ExportOutput(moves.GetOutputPort("move_status"), "move_status")
     if contacts is not None:
         builder.ExportOutput(contacts.GetOutputPort("contact_stats"), "contact_stats")
-    builder.ExportOutput(damage.system.GetOutputPort("damage"), "damage")
+    if damage.system.HasOutputPort("damage"):  # the card task's detail: bends, the gap, penetrations
+        builder.ExportOutput(damage.system.GetOutputPort("damage"), "damage")
     builder.ExportOutput(damage.damaged, "damaged")
     builder.ExportOutput(damage.damage_reason, "damage_reason")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
@@ -229,9 +231,9 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     if oracle is not None:
         builder.ExportOutput(oracle.success, "success")
         builder.ExportOutput(oracle.reason, "reason")
-        builder.ExportOutput(oracle.system.GetOutputPort("read"), "read")
-        builder.ExportOutput(oracle.system.GetOutputPort("message"), "message")
-        builder.ExportOutput(oracle.system.GetOutputPort("status"), "reader_status")
+        for port, name in (("read", "read"), ("message", "message"), ("status", "reader_status")):
+            if oracle.system.HasOutputPort(port):  # the card reader's own outputs
+                builder.ExportOutput(oracle.system.GetOutputPort(port), name)
     if det is not None:
         builder.ExportOutput(det.GetOutputPort("constrained"), "constrained")
     diagram = builder.Build()
