@@ -1,0 +1,160 @@
+"""Where the key should be, the WAM configuration that puts it there, and the task's anchors (paper §V), by
+Drake's InverseKinematics from the lock's pose, as anchors.py places the card's from the reader's.
+
+A key pose is given in the lock frame K by its tip (the origin of Y) and a turn about z_K in the lock's opening
+direction; the key is otherwise seated (R_KY = RotZ(turn)). Each phase has four anchors, the corners in cyclic
+order of the region learner.sample_candidates samples joint-space destinations from:
+
+  start   the tip key_anchors.start_distance out from the face, over a square +- start_half_width across (y_K)
+          and up (x_K) around the keyway's axis; not turned.
+  insert  the tip at full depth (the shoulder on the face) plus insert_depth_offset, +- insert_half_width
+          across and up: a blade aimed off the keyway by more than its 0.2 mm clearance meets the face.
+  turn    fully inserted on the axis, turned turn_low_deg..turn_high_deg, +- turn_depth_half_range along z_K:
+          success needs 80 deg, so part of the region turns too little.
+
+The insert and the turn move along a tool path (STRAIGHT_PHASES, straight_tip_path): the insert carries the tip
+along a straight line, since a blade enters a keyway in a line; the turn rotates the key about its own axis
+with the tip held, since a turn in joint space between the two end poses swings the blade's axis off the
+plug's (measured: the tip came 0.7 mm out of the keyway and the blade's root carried 6.6 N m of bending, four
+times its yield, on a 90 deg turn of the right key).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+from typing import Dict, Optional
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.solvers import Solve
+from pydrake.trajectories import PiecewisePolynomial
+
+from ...motion import min_jerk
+from ...poses import IkError
+from ...robot import WAM_HOME, WAM_JOINT_NAMES
+
+PHASES = ("start", "insert", "turn")
+STRAIGHT_PHASES = frozenset({"insert", "turn"})
+_SEED_NUDGES = (0.0, 0.02, -0.02, 0.05 * np.array([1, -1, 1, -1, 1, -1, 1]))  # rad, as poses.solve_card_pose
+
+
+@dc.dataclass
+class KeyAnchors:
+    """phases: phase -> (4, 7) WAM joint angles (rad), corners in cyclic order. targets: phase -> (4, 4) rows
+    [tip x_K, y_K, z_K (m), turn (rad)]."""
+
+    phases: Dict[str, np.ndarray]
+    targets: Dict[str, np.ndarray]
+
+
+def key_pose_in_world(station, p_K_tip, turn: float = 0.0) -> RigidTransform:
+    """X_WY for the key's tip at p_K_tip (in K), turned by `turn` rad in the lock's opening direction."""
+    R_KY = RotationMatrix.MakeZRotation(station.task.lock.open_direction * turn)
+    return station.lock.X_WK @ RigidTransform(R_KY, np.asarray(p_K_tip, dtype=float))
+
+
+def wam_position_indices(station):
+    return [station.plant.GetJointByName(name, station.wam).position_start() for name in WAM_JOINT_NAMES]
+
+
+def solve_key_pose(station, X_WY: RigidTransform, q_seed, position_tolerance=1e-5,
+                   orientation_tolerance=1e-4) -> np.ndarray:
+    """The WAM joint angles that put the key frame at X_WY, the closest solution to q_seed; the plug at 0."""
+    plant = station.plant
+    context = plant.CreateDefaultContext()
+    ik = InverseKinematics(plant, context, with_joint_limits=True)
+    blade = plant.GetBodyByName(station.key.blade_body, station.key.instance).body_frame()
+    X_WB = X_WY @ station.key.X_BladeKey.inverse()
+    tol = np.full(3, position_tolerance)
+    ik.AddPositionConstraint(blade, np.zeros(3), plant.world_frame(), X_WB.translation() - tol,
+                             X_WB.translation() + tol)
+    ik.AddOrientationConstraint(blade, RotationMatrix(), plant.world_frame(), X_WB.rotation(), orientation_tolerance)
+    q = ik.q()
+    wam_q = wam_position_indices(station)
+    for i in range(plant.num_positions()):
+        if i not in wam_q:
+            ik.prog().AddBoundingBoxConstraint(0.0, 0.0, q[i])
+    seed = np.zeros(plant.num_positions())
+    seed[wam_q] = q_seed
+    ik.prog().AddQuadraticErrorCost(np.eye(len(wam_q)), np.asarray(q_seed, dtype=float), q[wam_q])
+    for nudge in _SEED_NUDGES:
+        guess = seed.copy()
+        guess[wam_q] += nudge
+        ik.prog().SetInitialGuess(q, guess)
+        result = Solve(ik.prog())
+        if result.is_success():
+            break
+    if not result.is_success():
+        raise IkError(f"no WAM configuration puts the key's tip at p_W = {X_WY.translation()}")
+    return result.GetSolution(q)[wam_q]
+
+
+def key_tip_in_lock(station, q) -> np.ndarray:
+    """[tip in K (3, m), turn (rad, in the opening direction)] for WAM angles q, plug at 0, by forward kinematics."""
+    plant = station.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, station.wam, np.asarray(q, dtype=float))
+    X_WB = plant.GetBodyByName(station.key.blade_body, station.key.instance).body_frame().CalcPoseInWorld(context)
+    X_KY = station.lock.X_WK.InvertAndCompose(X_WB @ station.key.X_BladeKey)
+    R = X_KY.rotation().matrix()
+    turn = station.task.lock.open_direction * np.arctan2(R[1, 0], R[0, 0])
+    return np.append(X_KY.translation(), turn)
+
+
+def _square(centre, half_a, half_b, turn=0.0):
+    """Four corners in cyclic order over (x_K, y_K) around `centre`: rows [x, y, z, turn]."""
+    cx, cy, cz = centre
+    return np.array([[cx + a * half_a, cy + b * half_b, cz, turn] for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+
+
+def anchor_targets(task) -> Dict[str, np.ndarray]:
+    a, L = task.key_anchors, task.blank.blade_length
+    full = -(L + a.insert_depth_offset)
+    low, high = np.radians(a.turn_low_deg), np.radians(a.turn_high_deg)
+    d = a.turn_depth_half_range
+    turn = np.array([[0.0, 0.0, -L - d, low], [0.0, 0.0, -L - d, high], [0.0, 0.0, -L + d, high],
+                     [0.0, 0.0, -L + d, low]])
+    return {"start": _square((0.0, 0.0, a.start_distance), a.start_half_width, a.start_half_width),
+            "insert": _square((0.0, 0.0, full), a.insert_half_width, a.insert_half_width),
+            "turn": turn}
+
+
+def compute_key_anchors(station, q_seed=None) -> KeyAnchors:
+    """The twelve anchors, solved start -> insert -> turn, each corner seeded from the previous solution so all
+    lie on one IK branch. Raises poses.IkError naming the corner."""
+    targets = anchor_targets(station.task)
+    q = np.array(WAM_HOME if q_seed is None else q_seed, dtype=float)
+    phases = {}
+    for phase in PHASES:
+        corners = []
+        if phase == "turn":
+            q = phases["insert"].mean(axis=0)
+        for i, row in enumerate(targets[phase]):
+            try:
+                q = solve_key_pose(station, key_pose_in_world(station, row[:3], row[3]), q)
+            except IkError as e:
+                raise IkError(f"key-lock anchor {phase}[{i}] at tip {np.round(1e3 * row[:3], 1)} mm, turn "
+                              f"{np.degrees(row[3]):.0f} deg: {e}") from None
+            corners.append(q)
+        phases[phase] = np.array(corners)
+    return KeyAnchors(phases=phases, targets=targets)
+
+
+def straight_tip_path(station, q_from, q_to, duration: float, waypoints: int = 13) -> PiecewisePolynomial:
+    """A move from q_from toward q_to that carries the key's tip along the straight line between their tip
+    points (in K) while turning it uniformly from q_from's turn to q_to's about the keyway's axis, with
+    minimum-jerk timing, time 0..duration (as poses.straight_edge_path moves the card)."""
+    a, b = key_tip_in_lock(station, q_from), key_tip_in_lock(station, q_to)
+    # The turns are read modulo a full turn: take the shorter way (a key held turned over reads +-180 deg).
+    b[3] = a[3] + (b[3] - a[3] + np.pi) % (2 * np.pi) - np.pi
+    q = np.asarray(q_from, dtype=float)
+    times, samples = [], []
+    for s in np.linspace(0.0, 1.0, waypoints):
+        f = min_jerk(s)[0]
+        p = (1 - f) * a + f * b
+        q = solve_key_pose(station, key_pose_in_world(station, p[:3], p[3]), q)
+        times.append(duration * s)
+        samples.append(q)
+    zero = np.zeros(len(q))
+    return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(np.array(times), np.array(samples).T, zero, zero)

@@ -1,0 +1,81 @@
+"""Scripted insert-and-turn moves on the key-lock station: what the physics tests, the benchmark and a person
+checking the world run (the sequencer's moves come in stage 2). A scripted stand-in for the learner, not for
+the physics: the plant, contact, controller and oracle are the real ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import time
+from typing import Optional
+
+import numpy as np
+
+from ...robot import WAM_HOME
+from ...simulation import make_simulator
+from .anchors import key_pose_in_world, solve_key_pose, straight_tip_path
+from .oracle import REASONS as LOCK_REASONS
+
+SETTLE = 0.2  # s at rest before the first move
+PRE_INSERT = 0.015  # m: the tip this far out from the face before the insert
+
+
+@dc.dataclass(frozen=True)
+class InsertTurn:
+    """One scripted attempt. depth: how far the tip is aimed into the keyway (m; full = blade_length).
+    turn_deg: the turn commanded after the insert, in the opening direction (0: no turn). held_turn_deg: the key's roll about
+    its axis during the insert (180: turned over). offset: the tip's aim off the keyway's axis (x_K, y_K) (m),
+    the whole way in. With a detector in the station, its firing stops either move (the move source's stop)."""
+
+    depth: float
+    turn_deg: float = 90.0
+    held_turn_deg: float = 0.0
+    offset: tuple = (0.0, 0.0)
+    insert_duration: float = 0.8
+    turn_duration: float = 0.8
+    hold: float = 0.3
+
+
+def run_insert_turn(station, request: InsertTurn, seed: Optional[int] = None) -> dict:
+    """Simulates the attempt; returns what the plant, the oracle and the damage monitor saw."""
+    held = np.radians(request.held_turn_deg)
+    ox, oy = request.offset
+    q_pre = solve_key_pose(station, key_pose_in_world(station, [ox, oy, PRE_INSERT], held),
+                           WAM_HOME)
+    q_in = solve_key_pose(station, key_pose_in_world(station, [ox, oy, -request.depth], held), q_pre)
+    q_turn = None if request.turn_deg == 0 else solve_key_pose(
+        station, key_pose_in_world(station, [ox, oy, -request.depth], held + np.radians(request.turn_deg)), q_in)
+    simulator = make_simulator(station, q_pre, seed=seed)
+    context = simulator.get_mutable_context()
+    source = station.systems["move_source"]
+    source_context = source.GetMyMutableContextFromRoot(context)
+    wall = time.perf_counter()
+    simulator.AdvanceTo(SETTLE)
+    path = straight_tip_path(station, q_pre, q_in, request.insert_duration)
+    path.shiftRight(context.get_time())
+    source.SetTrajectory(source_context, path)
+    simulator.AdvanceTo(context.get_time() + request.insert_duration + request.hold)
+    depth_after_insert = float(station.diagram.GetOutputPort("lock_status").Eval(context)[2])
+    if q_turn is not None:
+        path = straight_tip_path(station, q_in, q_turn, request.turn_duration)
+        path.shiftRight(context.get_time())
+        source.SetTrajectory(source_context, path)
+        simulator.AdvanceTo(context.get_time() + request.turn_duration + request.hold)
+    wall = time.perf_counter() - wall
+    status = station.diagram.GetOutputPort("lock_status").Eval(context)
+    damage = station.diagram.GetOutputPort("key_damage").Eval(context)
+    logs = station.logs(context)
+    plug = logs["lock_state"][:, 0] * station.task.lock.open_direction
+    return dict(
+        depth_after_insert=depth_after_insert, released=bool(status[0] > 0.5),
+        success=bool(station.diagram.GetOutputPort("success").Eval(context)[0] > 0.5),
+        reason=station.diagram.GetOutputPort("reason").Eval(context),
+        plug_angle_deg=float(np.degrees(station.plug_angle(context)) * station.task.lock.open_direction),
+        max_plug_angle_deg=float(np.degrees(plug.max())), key_roll_deg=float(status[6]),
+        damaged=bool(damage[0] > 0.5), damage_reason=station.diagram.GetOutputPort("damage_reason").Eval(context),
+        max_twist=float(damage[1]), max_bend_thin=float(damage[2]), max_bend_stiff=float(damage[3]),
+        max_locked_plug_torque=float(damage[4]), sim_time=float(context.get_time()), wall_time=wall,
+        steps=int(round(context.get_time() / station.scenario.time_step)),
+        constrained=(bool(station.diagram.GetOutputPort("constrained").Eval(context)[0] > 0.5)
+                     if "detector" in station.systems else None),
+        reasons_known=LOCK_REASONS)
