@@ -58,7 +58,7 @@ class LockConfig:
     ward_depth: float = 0.8e-3  # m: how far the ward reaches into the blade's thickness (= the keys' groove)
     # The pins' bitting this lock is keyed to: one cut depth per pin chamber, shoulder to tip.
     pinning: List[int] = dc.field(default_factory=lambda: [3, 5, 2, 6, 4])
-    open_direction: int = -1  # the sense about z_K in which the released plug opens (+1 or -1)
+    open_direction: int = 1  # the sense about z_K in which the released plug opens (+1 or -1)
     # Oracle: the plug is held by the pins (a stiff implicit PD at its locked angle) until the right key sits
     # fully inserted; then released.
     hold_stiffness: float = 150.0  # N m/rad: 2.5 N m at 1 deg, the play of pins in their chambers

@@ -1,0 +1,114 @@
+"""The key-lock task's scenario tree, and the oracle's and damage monitor's decision rules (pure Python, fast)."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+
+from cardswipe_drake.scenario import ScenarioError
+from cardswipe_drake.tasks.key_lock import oracle
+from cardswipe_drake.tasks.key_lock.config import (KeyLockConfig, KeyLockConfigError, load_key_lock_scenario,
+                                                   mid_air, validate)
+from cardswipe_drake.tasks.key_lock.damage import KEY_BENT, KEY_TWISTED, PLUG_FORCED, damage_reason
+
+
+def test_the_scenario_file_loads_into_both_trees(tmp_path):
+    s = load_key_lock_scenario("scenarios/key-lock.yaml")
+    assert s.base.time_step == 0.002
+    assert [k.name for k in s.task.keys] == ["key_a", "key_b", "key_c"]
+    # Exactly one of the three keys fits: its bitting is the lock's pinning.
+    assert [s.task.fits(k.name) for k in s.task.keys] == [True, False, False]
+    # A Scenario key and a task key in one file each reach their tree.
+    f = tmp_path / "s.yaml"
+    f.write_text("seed: 7\nlock: {yaw_deg: 5.0}\nheld_key: key_c\n")
+    s = load_key_lock_scenario(f)
+    assert (s.base.seed, s.task.lock.yaw_deg, s.task.held_key) == (7, 5.0, "key_c")
+
+
+@pytest.mark.parametrize("text, field", [
+    ("lock: {pinning: [3, 5, 2, 6, 12]}", "lock.pinning"),
+    ("keys: [{name: k, bitting: [1, 2]}]\nheld_key: k", "keys[k].bitting"),
+    ("held_key: key_z", "held_key"),
+    ("lock: {ward_depth: 0.0009}", "lock.ward_depth"),
+    ("blank: {blade_length: 0.029}", "blank.blade_length"),
+    ("lock: {open_direction: 0}", "lock.open_direction"),
+    ("key_anchors: {turn_low_deg: 120.0}", "key_anchors.turn_low_deg"),
+    ("lockk: {yaw_deg: 1}", "lockk"),
+])
+def test_bad_input_names_the_field(tmp_path, text, field):
+    f = tmp_path / "bad.yaml"
+    f.write_text(text + "\n")
+    with pytest.raises((KeyLockConfigError, ScenarioError)) as e:
+        load_key_lock_scenario(f)
+    assert field in str(e.value)
+
+
+def test_a_bad_scenario_key_goes_through_the_package_checks(tmp_path):
+    f = tmp_path / "bad.yaml"
+    f.write_text("time_step: -1\n")
+    with pytest.raises(ScenarioError, match="time_step"):
+        load_key_lock_scenario(f)
+
+
+def test_task_overrides_and_mid_air():
+    s = load_key_lock_scenario(task_overrides=["lock.pinning=[3, 5, 2, 6, 1]"])
+    assert s.task.fits("key_b") and not s.task.fits("key_a")
+    with pytest.raises(KeyLockConfigError, match="lock.nope"):
+        load_key_lock_scenario(task_overrides=["lock.nope=1"])
+    assert mid_air(s).task.lock.present is False and s.task.lock.present is True
+
+
+def test_blade_bending_limit_is_the_brass_blades_first_yield():
+    c = validate(KeyLockConfig())
+    # sigma_y h t^2 / 6 with 310 MPa, 8 mm, 2 mm: 1.653 N m.
+    assert c.max_blade_bending() == pytest.approx(310e6 * 8e-3 * 2e-3 ** 2 / 6)
+
+
+def _X(x=0.0, y=0.0, depth=0.0, roll_deg=0.0):
+    return RigidTransform(RotationMatrix.MakeZRotation(math.radians(roll_deg)), [x, y, -depth])
+
+
+def test_key_in_plug_depth_section_and_roll():
+    c = KeyLockConfig()
+    depth, in_keyway, fully, roll = oracle.key_in_plug(_X(depth=0.028, roll_deg=3.0), c)
+    assert depth == pytest.approx(0.028) and in_keyway and fully and math.degrees(roll) == pytest.approx(3.0)
+    assert not oracle.key_in_plug(_X(depth=0.0274), c)[2]  # 0.6 mm short of the shoulder: not fully in
+    assert not oracle.key_in_plug(_X(y=3e-3, depth=0.028), c)[1]  # 3 mm across, off the keyway: not in it
+    assert not oracle.key_in_plug(_X(x=5e-3, depth=0.028), c)[1]  # 5 mm up: above the keyway
+    assert not oracle.key_in_plug(_X(depth=-0.001), c)[1]  # in front of the face
+
+
+def test_the_pins_release_only_the_right_key_fully_in_at_the_locked_angle():
+    c = KeyLockConfig()
+    two_deg = math.radians(c.lock.release_angle_deg)
+    assert oracle.next_released(False, fully=True, right_key=True, plug_angle=0.0, config=c)
+    assert not oracle.next_released(False, fully=True, right_key=False, plug_angle=0.0, config=c)
+    assert not oracle.next_released(False, fully=False, right_key=True, plug_angle=0.0, config=c)
+    assert not oracle.next_released(False, fully=True, right_key=True, plug_angle=1.5 * two_deg, config=c)
+    # Released, it stays released while turned, even if the key slips short of full depth there;
+    # back at the locked angle with the key not fully in, it locks again.
+    assert oracle.next_released(True, fully=False, right_key=True, plug_angle=math.radians(45), config=c)
+    assert not oracle.next_released(True, fully=False, right_key=True, plug_angle=0.0, config=c)
+
+
+def test_the_verdict_names_the_first_thing_missing():
+    c = KeyLockConfig()
+    r80 = math.radians(80.5)
+    assert oracle.verdict(True, True, True, True, r80, 0.0, c) == oracle.OPEN
+    assert oracle.verdict(True, True, True, True, math.radians(79), 0.0, c) == oracle.NOT_TURNED
+    assert oracle.verdict(True, True, True, True, r80, math.radians(12), c) == oracle.JAMMED
+    assert oracle.verdict(False, True, True, False, 0.0, 0.0, c) == oracle.WRONG_KEY
+    assert oracle.verdict(False, True, False, True, 0.0, 0.0, c) == oracle.NOT_INSERTED
+    assert oracle.verdict(False, False, False, True, 0.0, 0.0, c) == oracle.MISSED_KEYWAY
+
+
+def test_damage_limits():
+    c = KeyLockConfig()
+    assert damage_reason(0.1, 0.1, 0.1, 0.1, c) == ""
+    assert damage_reason(2.6, 0.0, 0.0, 0.0, c) == KEY_TWISTED
+    assert damage_reason(0.0, 1.7, 0.0, 0.0, c) == KEY_BENT
+    assert damage_reason(0.0, 0.0, 6.0, 0.0, c) == ""  # the stiff direction yields at 6.6 N m
+    assert damage_reason(0.0, 0.0, 7.0, 0.0, c) == KEY_BENT
+    assert damage_reason(0.0, 0.0, 0.0, 2.6, c) == PLUG_FORCED
+    assert np.isfinite(c.max_blade_bending())
