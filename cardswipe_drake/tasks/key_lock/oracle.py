@@ -20,7 +20,8 @@ and not rolled against the plug by more than `jam_roll_deg` (not jammed).
 
 Input ports:  body_poses (abstract vector<RigidTransform>), lock_state (2: plug angle rad, rate rad/s).
 Output ports: plug_desired_state (2), success (1: 0/1 latched), reason (abstract str), status (8, below).
-  status: [released (0/1), success (0/1), insertion depth [m], fully inserted (0/1), plug angle toward open
+  status: [released (0/1), success (0/1), insertion depth in the keyway [m] (0 when the tip is not in the
+  keyway's section or is in front of the face), fully inserted (0/1), plug angle toward open
   [deg], largest angle toward open [deg], key roll relative to the plug [deg], reason code (REASONS index)].
 """
 
@@ -142,5 +143,5 @@ class LockOracle(LeafSystem):
         if old[1] > 0.5:
             reason = OPEN  # latched for the episode
         discrete_state.get_mutable_vector(self._status).set_value(np.array([
-            float(released), float(success), depth, float(fully), math.degrees(open_angle),
+            float(released), float(success), depth if in_keyway else 0.0, float(fully), math.degrees(open_angle),
             max(old[5], math.degrees(open_angle)), math.degrees(roll), float(REASONS.index(reason))]))
