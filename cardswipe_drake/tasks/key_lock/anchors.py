@@ -37,6 +37,12 @@ from ...robot import WAM_HOME, WAM_JOINT_NAMES
 PHASES = ("start", "insert", "turn")
 STRAIGHT_PHASES = frozenset({"insert", "turn"})
 _SEED_NUDGES = (0.0, 0.02, -0.02, 0.05 * np.array([1, -1, 1, -1, 1, -1, 1]))  # rad, as poses.solve_card_pose
+# The IK's cost on the distance from its seed, per joint: J7 a hundred times cheaper, so that a turn of the key
+# about its own axis (the hand's approach axis, J7's) is a turn of the wrist, as the issue's "rotate the wrist
+# about the blade's axis" says. With equal weights the IK shared a 90 deg turn among J1, J3, J5 and J7, and the
+# arm's tracking error in that sweep pressed the blade on the keyway's walls: J2 residual spikes of 0.9 N m,
+# past the detector's threshold, on the right key's turn (measured with scripts/bench_key_lock.py's cases).
+IK_JOINT_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.01])
 
 
 @dc.dataclass
@@ -77,7 +83,7 @@ def solve_key_pose(station, X_WY: RigidTransform, q_seed, position_tolerance=1e-
             ik.prog().AddBoundingBoxConstraint(0.0, 0.0, q[i])
     seed = np.zeros(plant.num_positions())
     seed[wam_q] = q_seed
-    ik.prog().AddQuadraticErrorCost(np.eye(len(wam_q)), np.asarray(q_seed, dtype=float), q[wam_q])
+    ik.prog().AddQuadraticErrorCost(np.diag(IK_JOINT_WEIGHTS), np.asarray(q_seed, dtype=float), q[wam_q])
     for nudge in _SEED_NUDGES:
         guess = seed.copy()
         guess[wam_q] += nudge

@@ -56,18 +56,22 @@ def run_insert_turn(station, request: InsertTurn, seed: Optional[int] = None) ->
     source.SetTrajectory(source_context, path)
     simulator.AdvanceTo(context.get_time() + request.insert_duration + request.hold)
     depth_after_insert = float(station.diagram.GetOutputPort("lock_status").Eval(context)[2])
-    if q_turn is not None:
+    insert_stopped = _stopped(station, context)
+    turn_stopped = False
+    if q_turn is not None and not insert_stopped:  # a stopped insert ends the attempt, as rule (1) would
         path = straight_tip_path(station, q_in, q_turn, request.turn_duration)
         path.shiftRight(context.get_time())
         source.SetTrajectory(source_context, path)
         simulator.AdvanceTo(context.get_time() + request.turn_duration + request.hold)
+        turn_stopped = _stopped(station, context)
     wall = time.perf_counter() - wall
     status = station.diagram.GetOutputPort("lock_status").Eval(context)
     damage = station.diagram.GetOutputPort("key_damage").Eval(context)
     logs = station.logs(context)
     plug = logs["lock_state"][:, 0] * station.task.lock.open_direction
     return dict(
-        depth_after_insert=depth_after_insert, released=bool(status[0] > 0.5),
+        depth_after_insert=depth_after_insert, insert_stopped=insert_stopped, turn_stopped=turn_stopped,
+        released=bool(status[0] > 0.5),
         success=bool(station.diagram.GetOutputPort("success").Eval(context)[0] > 0.5),
         reason=station.diagram.GetOutputPort("reason").Eval(context),
         plug_angle_deg=float(np.degrees(station.plug_angle(context)) * station.task.lock.open_direction),
@@ -79,3 +83,8 @@ def run_insert_turn(station, request: InsertTurn, seed: Optional[int] = None) ->
         constrained=(bool(station.diagram.GetOutputPort("constrained").Eval(context)[0] > 0.5)
                      if "detector" in station.systems else None),
         reasons_known=LOCK_REASONS)
+
+
+def _stopped(station, context) -> bool:
+    """Whether the detector stopped the current move (move_status[3])."""
+    return bool(station.diagram.GetOutputPort("move_status").Eval(context)[3] > 0.5)
