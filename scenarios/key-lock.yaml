@@ -1,19 +1,21 @@
 # The key-and-lock task (issue 13), stage 1: loaded by cardswipe_drake.tasks.key_lock.config.load_key_lock_scenario
 # (top-level keys are the package Scenario's or the task's own). Everything the issue asks to live in the scenario:
-# the lock's pose, the keyway profile, the keys' bitting, which key fits (the one whose bitting equals the
-# lock's pinning), the tolerances. Values are the defaults of config.py, written out.
+# the locks' poses, the keyway profile, the keys' bitting, which key fits which lock (a key fits a lock when its
+# bitting equals the lock's pinning: here key_a fits lock_1 and key_c fits lock_2), the tolerances. Values are
+# the defaults of config.py, written out.
 time_step: 0.002
 seed: 0
+locks:
+  - {name: lock_1, face_position: [0.78, 0.0, 0.60], yaw_deg: 0.0, pinning: [3, 5, 2, 6, 4]}
+  - {name: lock_2, face_position: [0.78, 0.06, 0.60], yaw_deg: 0.0, pinning: [6, 2, 4, 1, 3]}
+target_lock: lock_1
 lock:
   present: true
-  face_position: [0.78, 0.0, 0.60]
-  yaw_deg: 0.0
   plug_radius: 0.00635
   plug_length: 0.030
   keyway_clearance: 0.0002
   keyway_depth: 0.0285
   ward_depth: 0.0008
-  pinning: [3, 5, 2, 6, 4]
   open_direction: 1
   hold_stiffness: 150.0
   insert_tolerance: 0.0005

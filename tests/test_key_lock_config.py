@@ -17,24 +17,27 @@ def test_the_scenario_file_loads_into_both_trees(tmp_path):
     s = load_key_lock_scenario("scenarios/key-lock.yaml")
     assert s.base.time_step == 0.002
     assert [k.name for k in s.task.keys] == ["key_a", "key_b", "key_c"]
-    # Exactly one of the three keys fits: its bitting is the lock's pinning.
-    assert [s.task.fits(k.name) for k in s.task.keys] == [True, False, False]
+    # Exactly one of the three keys fits each lock: its bitting is the lock's pinning.
+    assert [s.task.fits(k.name, "lock_1") for k in s.task.keys] == [True, False, False]
+    assert [s.task.fits(k.name, "lock_2") for k in s.task.keys] == [False, False, True]
     # A Scenario key and a task key in one file each reach their tree.
     f = tmp_path / "s.yaml"
-    f.write_text("seed: 7\nlock: {yaw_deg: 5.0}\nheld_key: key_c\n")
+    f.write_text("seed: 7\nlock: {keyway_clearance: 0.00015}\nheld_key: key_c\n")
     s = load_key_lock_scenario(f)
-    assert (s.base.seed, s.task.lock.yaw_deg, s.task.held_key) == (7, 5.0, "key_c")
+    assert (s.base.seed, s.task.lock.keyway_clearance, s.task.held_key) == (7, 0.00015, "key_c")
 
 
 @pytest.mark.parametrize("text, field", [
-    ("lock: {pinning: [3, 5, 2, 6, 12]}", "lock.pinning"),
+    ("locks: [{name: a, pinning: [3, 5, 2, 6, 12]}]\ntarget_lock: a", "locks[a].pinning"),
+    ("locks: [{name: a}, {name: b, face_position: [0.78, 0.01, 0.6]}]\ntarget_lock: a", "locks[b].face_position"),
+    ("target_lock: lock_9", "target_lock"),
     ("keys: [{name: k, bitting: [1, 2]}]\nheld_key: k", "keys[k].bitting"),
     ("held_key: key_z", "held_key"),
     ("lock: {ward_depth: 0.0009}", "lock.ward_depth"),
     ("blank: {blade_length: 0.029}", "blank.blade_length"),
     ("lock: {open_direction: 0}", "lock.open_direction"),
     ("key_anchors: {turn_low_deg: 120.0}", "key_anchors.turn_low_deg"),
-    ("lockk: {yaw_deg: 1}", "lockk"),
+    ("lockk: {present: true}", "lockk"),
 ])
 def test_bad_input_names_the_field(tmp_path, text, field):
     f = tmp_path / "bad.yaml"
@@ -52,8 +55,8 @@ def test_a_bad_scenario_key_goes_through_the_package_checks(tmp_path):
 
 
 def test_task_overrides_and_mid_air():
-    s = load_key_lock_scenario(task_overrides=["lock.pinning=[3, 5, 2, 6, 1]"])
-    assert s.task.fits("key_b") and not s.task.fits("key_a")
+    s = load_key_lock_scenario(task_overrides=["target_lock=lock_2"])
+    assert s.task.fits("key_c") and not s.task.fits("key_a")
     with pytest.raises(KeyLockConfigError, match="lock.nope"):
         load_key_lock_scenario(task_overrides=["lock.nope=1"])
     assert mid_air(s).task.lock.present is False and s.task.lock.present is True

@@ -64,3 +64,14 @@ def test_the_keyway_admits_only_the_right_orientation(right_key_station):
     # On its side (90 deg) the 8 mm blade does not fit the 2.4 mm slot (pushed on, it slides off the face).
     side = run_insert_turn(right_key_station, InsertTurn(depth=FULL, turn_deg=0.0, held_turn_deg=90.0))
     assert side["depth_after_insert"] < 2e-3 and not side["released"]
+
+
+def test_each_lock_opens_with_its_own_key_only():
+    # lock_2, 6 cm beside lock_1, is pinned for key_c; the anchors and the oracle follow the trial's lock.
+    assert SCENARIO.task.fits("key_c", "lock_2") and not SCENARIO.task.fits("key_a", "lock_2")
+    own = run_insert_turn(build_key_lock_station(with_held_key(SCENARIO, "key_c", "lock_2")),
+                          InsertTurn(depth=FULL, turn_deg=90.0))
+    assert own["success"] and own["plug_angle_deg"] >= 80.0 and not own["damaged"]
+    other = run_insert_turn(build_key_lock_station(with_held_key(SCENARIO, "key_a", "lock_2")),
+                            InsertTurn(depth=FULL, turn_deg=0.0))
+    assert other["depth_after_insert"] > FULL - 0.3e-3 and not other["released"]

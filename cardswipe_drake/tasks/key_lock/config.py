@@ -1,7 +1,7 @@
 """The key-and-lock task's parameters: one dataclass tree, loaded from YAML with yaml_load_typed.
 
-Stage 1 (issue 13): the task owns its sections (`lock`, `keys`, `held_key`, `key_damage`, `key_anchors`,
-`key_moves`); the package's own Scenario (time step, plant, controller, sensing, detector, sequencer) is reused
+Stage 1 (issue 13): the task owns its sections (`lock`, `locks`, `target_lock`, `blank`, `keys`, `held_key`,
+`key_damage`, `key_anchors`, `key_moves`); the package's own Scenario (time step, plant, controller, sensing, detector, sequencer) is reused
 as it is. A file such as scenarios/key-lock.yaml holds both: its top-level keys that name a Scenario field go to
 the Scenario (through the package's own loader and checks), the others to KeyLockConfig. When the Task
 interface lands (issue 12 §5), `Scenario.task = "key-lock"` selects this tree and these sections move under it.
@@ -41,13 +41,23 @@ class KeyLockConfigError(ValueError):
 
 
 @dc.dataclass
-class LockConfig:
-    """A pin-tumbler cylinder on the fixture board (docs/key_lock.md has the drawings and the sources)."""
+class LockPlacement:
+    """One lock on the fixture board: where it is and how it is pinned (the rest is LockConfig, shared)."""
 
-    present: bool = True  # False: calibration in mid-air (the lock's collision geometry is removed)
-    # The keyway's mouth (origin of K) in the world, and the fixture's yaw about world z; z_K faces the robot.
+    name: str = "lock_1"
+    # The keyway's mouth (origin of K) in the world, and the lock's yaw about world z; z_K faces the robot.
     face_position: List[float] = dc.field(default_factory=lambda: [0.78, 0.0, 0.60])  # m
     yaw_deg: float = 0.0
+    # The pins' bitting this lock is keyed to: one cut depth per pin chamber, shoulder to tip.
+    pinning: List[int] = dc.field(default_factory=lambda: [3, 5, 2, 6, 4])
+
+
+@dc.dataclass
+class LockConfig:
+    """The pin-tumbler cylinders' construction, shared by every lock on the board (docs/key_lock.md has the
+    drawings and the sources); where each lock is and its pinning are KeyLockConfig.locks."""
+
+    present: bool = True  # False: calibration in mid-air (the locks' collision geometry is removed)
     plug_radius: float = 6.35e-3  # m: a 1/2 in plug, the common residential cylinder
     plug_length: float = 30.0e-3  # m, face to the cam end
     # The keyway profile: the blade's section plus a clearance, with a ward (a rib on the +y_K wall over the
@@ -56,8 +66,6 @@ class LockConfig:
     keyway_clearance: float = 0.2e-3  # m per side
     keyway_depth: float = 28.5e-3  # m from the face to the keyway's floor (the blade's tip stops 0.5 mm short)
     ward_depth: float = 0.8e-3  # m: how far the ward reaches into the blade's thickness (= the keys' groove)
-    # The pins' bitting this lock is keyed to: one cut depth per pin chamber, shoulder to tip.
-    pinning: List[int] = dc.field(default_factory=lambda: [3, 5, 2, 6, 4])
     open_direction: int = 1  # the sense about z_K in which the released plug opens (+1 or -1)
     # Oracle: the plug is held by the pins (a stiff implicit PD at its locked angle) until the right key sits
     # fully inserted; then released.
@@ -139,6 +147,11 @@ class KeyMoveDurations:
 @dc.dataclass
 class KeyLockConfig:
     lock: LockConfig = dc.field(default_factory=LockConfig)
+    # The locks on the board, 6 cm apart; a trial aims at `target_lock` (its oracle, its damage, its anchors).
+    locks: List[LockPlacement] = dc.field(default_factory=lambda: [
+        LockPlacement("lock_1", [0.78, 0.0, 0.60], 0.0, [3, 5, 2, 6, 4]),
+        LockPlacement("lock_2", [0.78, 0.06, 0.60], 0.0, [6, 2, 4, 1, 3])])
+    target_lock: str = "lock_1"
     blank: KeyBlankConfig = dc.field(default_factory=KeyBlankConfig)
     keys: List[KeyConfig] = dc.field(default_factory=lambda: [
         KeyConfig("key_a", [3, 5, 2, 6, 4]), KeyConfig("key_b", [3, 5, 2, 6, 1]), KeyConfig("key_c", [6, 2, 4, 1, 3])])
@@ -154,9 +167,17 @@ class KeyLockConfig:
                 return key
         raise KeyLockConfigError(f"held_key = {name!r}: expected one of {[k.name for k in self.keys]}")
 
-    def fits(self, key_name: Optional[str] = None) -> bool:
-        """Whether the key's bitting lifts every pin stack of the lock to the shear line."""
-        return list(self.key(key_name).bitting) == list(self.lock.pinning)
+    def placement(self, name: Optional[str] = None) -> LockPlacement:
+        name = self.target_lock if name is None else name
+        for lock in self.locks:
+            if lock.name == name:
+                return lock
+        raise KeyLockConfigError(f"target_lock = {name!r}: expected one of {[p.name for p in self.locks]}")
+
+    def fits(self, key_name: Optional[str] = None, lock_name: Optional[str] = None) -> bool:
+        """Whether the key's bitting (default: the held key's) lifts every pin stack of the lock (default: the
+        target) to the shear line."""
+        return list(self.key(key_name).bitting) == list(self.placement(lock_name).pinning)
 
     def max_blade_bending(self) -> float:
         """N m: the blade's bending moment at first yield in its thin direction (unless configured)."""
@@ -193,9 +214,6 @@ def validate(config: KeyLockConfig) -> KeyLockConfig:
                 _require(_number(value), name, "a finite number", value)
     lock, blank = config.lock, config.blank
     _require(isinstance(lock.present, bool), "lock.present", "true or false", lock.present)
-    _require(len(lock.face_position) == 3 and all(_number(v) for v in lock.face_position), "lock.face_position",
-             "three finite numbers (m, world)", lock.face_position)
-    _require(-180.0 <= lock.yaw_deg <= 180.0, "lock.yaw_deg", "a number in [-180, 180]", lock.yaw_deg)
     _require(lock.open_direction in (-1, 1) and not isinstance(lock.open_direction, bool), "lock.open_direction",
              "-1 or +1", lock.open_direction)
     for name in ("plug_radius", "plug_length", "keyway_clearance", "keyway_depth", "ward_depth", "hold_stiffness",
@@ -226,20 +244,38 @@ def validate(config: KeyLockConfig) -> KeyLockConfig:
              f"> the plug's diameter ({2 * lock.plug_radius} m), so the shoulder stops on the face", blank.bow_width)
     _require(0 < blank.grip_height < blank.bow_height, "blank.grip_height", f"in (0, blank.bow_height = "
              f"{blank.bow_height})", blank.grip_height)
-    pins = len(lock.pinning)
-    _require(pins >= 1 and all(isinstance(p, int) and not isinstance(p, bool) and 0 <= p <= 9 for p in lock.pinning),
-             "lock.pinning", "a list of cut depths, integers 0-9", lock.pinning)
-    _require(blank.first_cut + (pins - 1) * blank.cut_spacing < blank.blade_length, "lock.pinning",
-             f"at most as many pins as cuts fit on the blade ({blank.blade_length} m)", lock.pinning)
-    _require(max(lock.pinning) * blank.cut_step < blank.blade_height / 2, "blank.cut_step",
-             "cuts no deeper than half the blade's height", blank.cut_step)
+    lock_names = [p.name for p in config.locks]
+    _require(len(lock_names) >= 1 and len(set(lock_names)) == len(lock_names)
+             and all(isinstance(n, str) and n != "" for n in lock_names), "locks",
+             "at least one lock, names non-empty and unique", lock_names)
+    _require(config.target_lock in lock_names, "target_lock", f"one of {lock_names}", config.target_lock)
+    pins = len(config.locks[0].pinning)
+    for p in config.locks:
+        where = f"locks[{p.name}]"
+        _require(len(p.face_position) == 3 and all(_number(v) for v in p.face_position), f"{where}.face_position",
+                 "three finite numbers (m, world)", p.face_position)
+        _require(_number(p.yaw_deg) and -180.0 <= p.yaw_deg <= 180.0, f"{where}.yaw_deg", "a number in [-180, 180]",
+                 p.yaw_deg)
+        _require(len(p.pinning) == pins and pins >= 1 and all(
+            isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 9 for c in p.pinning), f"{where}.pinning",
+            f"{pins} cut depths (as many as the first lock's), integers 0-9", p.pinning)
+        _require(blank.first_cut + (pins - 1) * blank.cut_spacing < blank.blade_length, f"{where}.pinning",
+                 f"at most as many pins as cuts fit on the blade ({blank.blade_length} m)", p.pinning)
+        _require(max(p.pinning) * blank.cut_step < blank.blade_height / 2, "blank.cut_step",
+                 "cuts no deeper than half the blade's height", blank.cut_step)
+    for i, a in enumerate(config.locks):
+        for b in config.locks[i + 1:]:
+            apart = math.dist(a.face_position, b.face_position)
+            _require(apart >= 0.035, f"locks[{b.name}].face_position",
+                     f"at least 35 mm from locks[{a.name}] (the housings are 30 mm wide), got {apart:.3f} m",
+                     b.face_position)
     names = [k.name for k in config.keys]
     _require(1 <= len(names) and len(set(names)) == len(names), "keys", "at least one key, names unique", names)
     for key in config.keys:
         _require(isinstance(key.name, str) and key.name != "", "keys[].name", "a non-empty string", key.name)
         _require(len(key.bitting) == pins and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 9
                                                   for c in key.bitting),
-                 f"keys[{key.name}].bitting", f"{pins} cut depths (one per pin of lock.pinning), integers 0-9",
+                 f"keys[{key.name}].bitting", f"{pins} cut depths (one per pin of the locks' pinning), integers 0-9",
                  key.bitting)
     _require(config.held_key in names, "held_key", f"one of {names}", config.held_key)
     for name in ("max_blade_torsion", "max_locked_plug_torque"):
@@ -268,7 +304,7 @@ def load_key_lock_scenario(path: Optional[str | Path] = None, overrides: Optiona
                            task_overrides: Optional[List[str]] = None) -> KeyLockScenario:
     """The package's default Scenario and KeyLockConfig's defaults, then `path` (a YAML mapping whose keys are
     Scenario fields or KeyLockConfig fields), then `overrides` (Scenario "a.b=v") and `task_overrides`
-    ("lock.yaw_deg=5"); validated. Raises ScenarioError or KeyLockConfigError naming the field."""
+    ("target_lock=lock_2"); validated. Raises ScenarioError or KeyLockConfigError naming the field."""
     base_text, task_text = "", ""
     if path is not None:
         path = Path(path)
@@ -316,7 +352,7 @@ def _typed(text: str, defaults: KeyLockConfig, where: str) -> KeyLockConfig:
 def _task_override(task: KeyLockConfig, override: str) -> KeyLockConfig:
     key, sep, value = override.partition("=")
     if not sep or not key.strip():
-        raise KeyLockConfigError(f"override {override!r}: expected key=value, e.g. lock.yaw_deg=5")
+        raise KeyLockConfigError(f"override {override!r}: expected key=value, e.g. target_lock=lock_2")
     parts = key.strip().split(".")
     node = KeyLockConfig()
     for i, part in enumerate(parts):
@@ -337,11 +373,12 @@ def mid_air(scenario: KeyLockScenario) -> KeyLockScenario:
                                                                                            present=False)))
 
 
-def with_held_key(scenario: KeyLockScenario, name: str) -> KeyLockScenario:
-    task = dc.replace(scenario.task, held_key=name)
+def with_held_key(scenario: KeyLockScenario, name: str, target_lock: Optional[str] = None) -> KeyLockScenario:
+    """The same world with `name` in the hand (and, if given, `target_lock` the trial's lock)."""
+    task = dc.replace(scenario.task, held_key=name, target_lock=target_lock or scenario.task.target_lock)
     return KeyLockScenario(base=scenario.base, task=validate(task))
 
 
-__all__ = ["LockConfig", "KeyConfig", "KeyBlankConfig", "KeyDamageConfig", "KeyAnchorsConfig", "KeyMoveDurations",
+__all__ = ["LockPlacement", "LockConfig", "KeyConfig", "KeyBlankConfig", "KeyDamageConfig", "KeyAnchorsConfig", "KeyMoveDurations",
            "KeyLockConfig", "KeyLockScenario", "KeyLockConfigError", "load_key_lock_scenario", "validate", "mid_air",
            "with_held_key", "apply_override", "ScenarioError"]

@@ -5,7 +5,7 @@ the grasp does not slip, so slip is outside the study, and a weld costs nothing 
 the bow at the shoulder. Two welds rather than one body, so that the plant's reaction forces give the moments the
 blade carries at its root, where a key bends or twists (the damage monitor reads them).
 
-The lock: a housing welded to the world at X_WK, flush with its fixture board, and a plug on a revolute joint
+A lock: a housing welded to the world at X_WK, standing out from the fixture board, and a plug on a revolute joint
 about z_K carrying the keyway. The keyway is the blade's section plus `keyway_clearance` per side, with a ward
 on the +y_K wall over the upper half that fills the keys' groove: a key turned over meets the ward at the
 face. The plug's joint has an actuator whose SAP implicit PD (stiff, `hold_stiffness`) stands for the pin
@@ -25,10 +25,9 @@ from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import (ModelInstanceIndex, PdControllerGains, RevoluteJoint, SpatialInertia,
                                     UnitInertia, WeldJoint)
 
-from .config import KeyBlankConfig, KeyConfig, KeyLockConfig, LockConfig
+from .config import KeyBlankConfig, KeyConfig, KeyLockConfig, LockPlacement
 
 KEY_MODEL_NAME = "key"
-LOCK_MODEL_NAME = "lock"
 PLUG_JOINT = "plug_joint"
 BLADE_WELD = "key_blade_weld"
 _BRASS = np.array([0.80, 0.66, 0.30, 1.0])
@@ -52,6 +51,7 @@ class KeyModel:
 
 @dc.dataclass(frozen=True)
 class LockModel:
+    name: str  # the placement's name, also the model instance's
     instance: ModelInstanceIndex
     housing_body: str
     plug_body: str
@@ -59,10 +59,11 @@ class LockModel:
     X_WK: RigidTransform
 
 
-def lock_pose(lock: LockConfig) -> RigidTransform:
-    """X_WK: x_K = world up, z_K = toward the robot (world -x), turned by the fixture's yaw (as the reader's R)."""
+def lock_pose(placement: LockPlacement) -> RigidTransform:
+    """X_WK: x_K = world up, z_K = toward the robot (world -x), turned by the lock's yaw (as the reader's R)."""
     R_WK0 = RotationMatrix(np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]))
-    return RigidTransform(RotationMatrix.MakeZRotation(np.radians(lock.yaw_deg)) @ R_WK0, lock.face_position)
+    return RigidTransform(RotationMatrix.MakeZRotation(np.radians(placement.yaw_deg)) @ R_WK0,
+                          placement.face_position)
 
 
 def X_GripBow(blank: KeyBlankConfig) -> RigidTransform:
@@ -141,20 +142,24 @@ def add_key(plant: MultibodyPlant, blank: KeyBlankConfig, key: KeyConfig, grip_f
                     blade_weld=BLADE_WELD, X_BladeKey=RigidTransform([0.0, 0.0, -blank.blade_length]))
 
 
-def add_lock(plant: MultibodyPlant, config: KeyLockConfig) -> LockModel:
-    """The housing and its board (welded), the plug on its revolute joint with the pins' PD actuator. With
-    lock.present False only the visual geometry is added (the calibration's mid-air world)."""
+def add_lock(plant: MultibodyPlant, config: KeyLockConfig, placement: LockPlacement,
+             with_board: bool = False) -> LockModel:
+    """One lock at `placement`: the housing (welded; with the fixture board behind it if `with_board`), the plug
+    on its revolute joint with the pins' PD actuator. With lock.present False only the visual geometry is added
+    (the calibration's mid-air world)."""
     lock, blank = config.lock, config.blank
-    X_WK = lock_pose(lock)
-    instance = plant.AddModelInstance(LOCK_MODEL_NAME)
+    X_WK = lock_pose(placement)
+    instance = plant.AddModelInstance(placement.name)
     housing = plant.AddRigidBody("lock_housing", instance)
     plant.WeldFrames(plant.world_frame(), housing.body_frame(), X_WK)
     R, S, L = lock.plug_radius, _HOUSING_HALF, lock.plug_length
     housing_boxes = [("housing_top", (S - R, 2 * S, L), ((S + R) / 2, 0.0, -L / 2)),
                      ("housing_bottom", (S - R, 2 * S, L), (-(S + R) / 2, 0.0, -L / 2)),
                      ("housing_minus", (2 * R, S - R, L), (0.0, -(S + R) / 2, -L / 2)),
-                     ("housing_plus", (2 * R, S - R, L), (0.0, (S + R) / 2, -L / 2)),
-                     ("board", (_BOARD_SIZE, _BOARD_SIZE, _BOARD_THICKNESS), (0.0, 0.0, -L - _BOARD_THICKNESS / 2))]
+                     ("housing_plus", (2 * R, S - R, L), (0.0, (S + R) / 2, -L / 2))]
+    if with_board:
+        housing_boxes.append(("board", (_BOARD_SIZE, _BOARD_SIZE, _BOARD_THICKNESS),
+                              (0.0, 0.0, -L - _BOARD_THICKNESS / 2)))
     plug_boxes = keyway_boxes(lock, blank)
     plug_mass = lock.density * np.pi * R * R * L
     plug = plant.AddRigidBody("lock_plug", instance, SpatialInertia(
@@ -175,7 +180,7 @@ def add_lock(plant: MultibodyPlant, config: KeyLockConfig) -> LockModel:
     # A thin ring on the plug's face, so its turn shows.
     plant.RegisterVisualGeometry(plug, RigidTransform([R * 0.8, 0.0, 0.2e-3]), Cylinder(0.6e-3, 0.4e-3),
                                  "index_mark_visual", np.array([0.8, 0.1, 0.1, 1.0]))
-    return LockModel(instance=instance, housing_body="lock_housing", plug_body="lock_plug", plug_joint=PLUG_JOINT,
+    return LockModel(name=placement.name, instance=instance, housing_body="lock_housing", plug_body="lock_plug", plug_joint=PLUG_JOINT,
                      X_WK=X_WK)
 
 

@@ -42,7 +42,8 @@ class KeyLockStation:
     wam: ModelInstanceIndex
     hand: ModelInstanceIndex
     key: KeyModel
-    lock: LockModel
+    lock: LockModel  # the trial's lock (task.target_lock)
+    other_locks: list
     systems: Dict[str, object]
     meshcat: Optional[Meshcat] = None
 
@@ -73,9 +74,13 @@ def build_key_lock_station(scenario: KeyLockScenario, meshcat: Optional[Meshcat]
     plant, scene_graph = AddMultibodyPlant(config, builder)
     robot = add_wam_and_hand(plant, Parser(plant))
     key = add_key(plant, task.blank, task.key(), plant.GetFrameByName(CARD_GRIP_FRAME, robot.hand))
-    lock = add_lock(plant, task)
+    # The trial's lock first (it carries the fixture board), then the others on the board, held locked.
+    target = task.placement()
+    lock = add_lock(plant, task, target, with_board=True)
+    others = [add_lock(plant, task, p) for p in task.locks if p.name != target.name]
     plant.Finalize()
-    exclude_collisions(plant, scene_graph, [(robot.wam, robot.hand, key.instance), (lock.instance,)])
+    exclude_collisions(plant, scene_graph, [(robot.wam, robot.hand, key.instance)]
+                       + [(m.instance,) for m in [lock] + others])
 
     control_plant = make_key_control_plant(task)
     k = base.controller
@@ -110,6 +115,12 @@ def build_key_lock_station(scenario: KeyLockScenario, meshcat: Optional[Meshcat]
     no_torque = builder.AddNamedSystem("plug_no_actuation", ConstantVectorSource(np.zeros(1)))
     builder.Connect(no_torque.get_output_port(), plant.get_actuation_input_port(lock.instance))
     systems["lock_oracle"] = oracle
+    for other in others:
+        # Not the trial's lock: its pins hold it locked (set point 0) whatever key comes near it.
+        held = builder.AddNamedSystem(f"{other.name}_pins_locked", ConstantVectorSource(np.zeros(2)))
+        builder.Connect(held.get_output_port(), plant.get_desired_state_input_port(other.instance))
+        idle = builder.AddNamedSystem(f"{other.name}_no_actuation", ConstantVectorSource(np.zeros(1)))
+        builder.Connect(idle.get_output_port(), plant.get_actuation_input_port(other.instance))
 
     weld = plant.GetJointByName(key.blade_weld, key.instance)
     damage = builder.AddNamedSystem("key_damage_monitor", KeyDamageMonitor(task, int(weld.index()), DAMAGE_PERIOD))
@@ -159,7 +170,7 @@ def build_key_lock_station(scenario: KeyLockScenario, meshcat: Optional[Meshcat]
     diagram.set_name("key_lock_station")
     return KeyLockStation(diagram=diagram, plant=plant, scene_graph=scene_graph, control_plant=control_plant,
                           scenario=base, task=task, wam=robot.wam, hand=robot.hand, key=key, lock=lock,
-                          systems=systems, meshcat=meshcat)
+                          other_locks=others, systems=systems, meshcat=meshcat)
 
 
 def make_key_control_plant(task: KeyLockConfig) -> MultibodyPlant:
