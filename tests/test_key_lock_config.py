@@ -1,9 +1,13 @@
 """The key-lock task's scenario tree, and the oracle's and damage monitor's decision rules (pure Python, fast)."""
 
+import dataclasses as dc
 import math
 
 import numpy as np
 import pytest
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydrake.math import RigidTransform, RotationMatrix
 
 from cardswipe_drake.scenario import ScenarioError
@@ -38,6 +42,10 @@ def test_the_scenario_file_loads_into_both_trees(tmp_path):
     ("lock: {open_direction: 0}", "lock.open_direction"),
     ("key_anchors: {turn_low_deg: 120.0}", "key_anchors.turn_low_deg"),
     ("lockk: {present: true}", "lockk"),
+    ("lock: 5", "lock"),
+    ("seed: 1\nseed: 2", "seed"),
+    ("lock: {hold_stiffness: .nan}", "lock.hold_stiffness"),
+    ("keys: [{name: k, bitting: [1.5, 2, 3, 4, 5]}]\nheld_key: k", "1.5"),
 ])
 def test_bad_input_names_the_field(tmp_path, text, field):
     f = tmp_path / "bad.yaml"
@@ -115,3 +123,24 @@ def test_damage_limits():
     assert damage_reason(0.0, 0.0, 7.0, 0.0, c) == KEY_BENT
     assert damage_reason(0.0, 0.0, 0.0, 2.6, c) == PLUG_FORCED
     assert np.isfinite(c.max_blade_bending())
+
+
+_FLOAT_FIELDS = [(section, f.name) for section in ("lock", "blank", "key_damage", "key_anchors", "key_moves")
+                 for f in dc.fields(getattr(KeyLockConfig(), section)) if isinstance(f.default, float)]
+_HOSTILE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6), st.text(max_size=8),
+                     st.booleans(), st.none(), st.lists(st.floats(), max_size=3))
+
+
+@settings(max_examples=60, deadline=None)
+@given(field=st.sampled_from(_FLOAT_FIELDS), value=_HOSTILE)
+def test_hostile_values_are_refused_with_the_field_or_accepted(tmp_path_factory, field, value):
+    section, name = field
+    f = tmp_path_factory.mktemp("hostile") / "s.yaml"
+    f.write_text(yaml.safe_dump({section: {name: value}}))
+    try:
+        s = load_key_lock_scenario(f)
+    except (KeyLockConfigError, ScenarioError) as e:
+        assert name in str(e) or section in str(e) or "expected" in str(e)
+        return
+    loaded = getattr(getattr(s.task, section), name)
+    assert isinstance(loaded, float) and math.isfinite(loaded)

@@ -297,6 +297,73 @@ def validate(config: KeyLockConfig) -> KeyLockConfig:
 
 
 _TASK_KEYS = {f.name for f in dc.fields(KeyLockConfig)}
+_LIST_ITEMS = {"keys": KeyConfig, "locks": LockPlacement}
+
+
+def _kind(value) -> str:
+    return {bool: "true/false", int: "an integer", float: "a number", str: "a string", list: "a list",
+            dict: "a mapping", type(None): "null"}.get(type(value), type(value).__name__)
+
+
+def _check_kinds(data: dict, node, prefix: str, where: str) -> None:
+    """The YAML mapping `data` against the dataclass `node`, before yaml_load_typed sees it: known keys, a mapping
+    for each section and each list entry, a value of the default's kind for each leaf (a number for a float,
+    an integer for an int, true/false for a bool, a string, a list). Raises KeyLockConfigError naming the key."""
+    names = {f.name: f for f in dc.fields(node)}
+    for key, value in data.items():
+        dotted = f"{prefix}{key}"
+        if key not in names:
+            raise KeyLockConfigError(f"key-lock scenario {where}: unknown key {dotted!r}: "
+                                     f"{prefix[:-1] or 'the task'} has {sorted(names)}")
+        default = getattr(node, key)
+        if dc.is_dataclass(default):
+            if not isinstance(value, dict):
+                raise KeyLockConfigError(f"key-lock scenario {where}: {dotted} is a section: expected a mapping of "
+                                         f"its keys, got {_kind(value)} ({value!r})")
+            _check_kinds(value, default, dotted + ".", where)
+        elif key in _LIST_ITEMS and not prefix:
+            if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+                raise KeyLockConfigError(f"key-lock scenario {where}: {dotted}: expected a list of mappings, got "
+                                         f"{value!r}")
+            for i, item in enumerate(value):
+                _check_kinds(item, _LIST_ITEMS[key](), f"{dotted}[{i}].", where)
+        elif not _same_kind(value, default):
+            expected = _kind(default)
+            if isinstance(default, list) and default:
+                expected += " of integers" if isinstance(default[0], int) else " of numbers"
+            raise KeyLockConfigError(f"key-lock scenario {where}: {dotted} is {_kind(value)} ({value!r}); expected "
+                                     f"{expected}")
+
+
+def _same_kind(value, default) -> bool:
+    if isinstance(default, bool) or isinstance(value, bool):
+        return isinstance(value, bool) and isinstance(default, bool)
+    if isinstance(default, float):
+        return isinstance(value, (int, float))
+    if isinstance(default, int):
+        return isinstance(value, int)
+    if isinstance(default, list):
+        item = default[0] if default else 0.0
+        return isinstance(value, list) and all(_same_kind(v, item) for v in value)
+    return isinstance(value, type(default))
+
+
+class _DuplicateKey(Exception):
+    pass
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a key given twice in one mapping (YAML would keep the last silently), as
+    the package's scenario loader does."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise _DuplicateKey(f"key {key!r} appears twice in one mapping (line {key_node.start_mark.line + 1})")
+            seen.add(key)
+        return super().construct_mapping(node, deep)
 _SCENARIO_KEYS = {f.name for f in dc.fields(Scenario)}
 
 
@@ -311,16 +378,17 @@ def load_key_lock_scenario(path: Optional[str | Path] = None, overrides: Optiona
         if not path.is_file():
             raise KeyLockConfigError(f"scenario file {path}: no such file")
         try:
-            data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+            data = yaml.load(path.read_text(encoding="utf-8"), Loader=_UniqueKeyLoader)
+        except (OSError, UnicodeDecodeError, yaml.YAMLError, _DuplicateKey) as e:
             raise KeyLockConfigError(f"scenario file {path}: cannot be read as YAML ({e})") from None
         data = {} if data is None else data
         if not isinstance(data, dict):
             raise KeyLockConfigError(f"scenario file {path}: expected a mapping of keys at the top level")
-        unknown = sorted(set(data) - _TASK_KEYS - _SCENARIO_KEYS)
+        unknown = sorted(set(data) - _TASK_KEYS - _SCENARIO_KEYS, key=str)
         if unknown:
             raise KeyLockConfigError(f"scenario file {path}: unknown key {unknown[0]!r}: expected a Scenario key "
                                      f"{sorted(_SCENARIO_KEYS)} or a key-lock key {sorted(_TASK_KEYS)}")
+        _check_kinds({k: v for k, v in data.items() if k in _TASK_KEYS}, KeyLockConfig(), "", f"file {path}")
         base_text = yaml.safe_dump({k: v for k, v in data.items() if k in _SCENARIO_KEYS})
         task_text = yaml.safe_dump({k: v for k, v in data.items() if k in _TASK_KEYS})
     base = load_scenario(None, overrides)
@@ -345,7 +413,7 @@ def _with_base_file(text: str, overrides: Optional[List[str]]) -> Scenario:
 def _typed(text: str, defaults: KeyLockConfig, where: str) -> KeyLockConfig:
     try:
         return yaml_load_typed(schema=KeyLockConfig, data=text, defaults=defaults)
-    except (RuntimeError, ValueError, TypeError, KeyError, yaml.YAMLError) as e:
+    except (RuntimeError, ValueError, TypeError, KeyError, AssertionError, yaml.YAMLError) as e:
         raise KeyLockConfigError(f"key-lock scenario {where}: {e}") from None
 
 
@@ -361,9 +429,13 @@ def _task_override(task: KeyLockConfig, override: str) -> KeyLockConfig:
             raise KeyLockConfigError(f"unknown key-lock key {'.'.join(parts[:i + 1])!r}: "
                                      f"{'.'.join(parts[:i]) or 'the task'} has {names}")
         node = getattr(node, part)
-    nested = yaml.safe_load(value) if value.strip() else None
+    try:
+        nested = yaml.load(value, Loader=_UniqueKeyLoader) if value.strip() else None
+    except (yaml.YAMLError, _DuplicateKey) as e:
+        raise KeyLockConfigError(f"override {override!r}: not valid YAML ({e})") from None
     for part in reversed(parts):
         nested = {part: nested}
+    _check_kinds(nested, KeyLockConfig(), "", f"--set {override}")
     return _typed(yaml.safe_dump(nested), task, f"--set {override}")
 
 
