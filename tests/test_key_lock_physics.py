@@ -75,3 +75,11 @@ def test_each_lock_opens_with_its_own_key_only():
     other = run_insert_turn(build_key_lock_station(with_held_key(SCENARIO, "key_a", "lock_2")),
                             InsertTurn(depth=FULL, turn_deg=0.0))
     assert other["depth_after_insert"] > FULL - 0.3e-3 and not other["released"]
+
+
+def test_the_same_attempt_gives_the_same_outcome(right_key_station):
+    # Same station, same seed (the torque noise's): the same physics, to the last bit.
+    request = InsertTurn(depth=FULL, turn_deg=85.0)
+    a, b = (run_insert_turn(right_key_station, request, seed=3) for _ in range(2))
+    a.pop("wall_time"), b.pop("wall_time")
+    assert a == b
