@@ -13,6 +13,10 @@ revolute joint carries a stiff SAP implicit PD actuator (models.py), and this sy
     of each step, so it is exact at every step; a lag of one step would turn it into a drag.
   * Locked again when the plug is back within `release_angle_deg` of locked and the key is no longer fully in.
 
+The verdict and the pins' state update at 100 Hz (`period`), the experimenter's rate of the damage monitors: a
+release 10 ms after the key reaches full depth is one the turn, which starts later, never sees; the set point
+itself is an output, exact at every 2 ms step. At 500 Hz the update cost 97-123 us a step (bench_key_lock.py).
+
 "Fully inserted": the key's tip within `insert_tolerance` of full depth (the shoulder on the face) and inside
 the keyway's section. "The right key": its bitting equals the lock's pinning (config.fits). Success (latched for
 the episode): released, turned at least `success_angle_deg` in the opening direction, the key still fully in
@@ -91,14 +95,14 @@ def verdict(released: bool, in_keyway: bool, fully: bool, right_key: bool, open_
 
 class LockOracle(LeafSystem):
     def __init__(self, config: KeyLockConfig, blade_body_index: int, plug_body_index: int,
-                 X_BladeKey: RigidTransform, period: float = 0.002):
+                 X_BladeKey: RigidTransform, plant_step: float = 0.002, period: float = 0.01):
         super().__init__()
         self._config = config
         self._blade, self._plug = int(blade_body_index), int(plug_body_index)
         self._X_BY = X_BladeKey
         self._right_key = config.fits()
         self._open_sign = float(config.lock.open_direction)
-        self._period = period
+        self._plant_step = plant_step  # h of the released set point, q + h v: the plant's step, whatever `period`
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self._lock_state = self.DeclareVectorInputPort("lock_state", 2)
         initial = np.zeros(STATUS_SIZE)
@@ -120,7 +124,7 @@ class LockOracle(LeafSystem):
         released = context.get_discrete_state(self._status).get_value()[0] > 0.5
         if released:
             q, v = self._lock_state.Eval(context)
-            output.SetFromVector([q + self._period * v, v])
+            output.SetFromVector([q + self._plant_step * v, v])
         else:
             output.SetFromVector([0.0, 0.0])
 

@@ -108,7 +108,7 @@ def build_key_lock_station(scenario: KeyLockScenario, meshcat: Optional[Meshcat]
     blade = plant.GetBodyByName(key.blade_body, key.instance)
     plug = plant.GetBodyByName(lock.plug_body, lock.instance)
     oracle = builder.AddNamedSystem("lock_oracle", LockOracle(task, blade.index(), plug.index(), key.X_BladeKey,
-                                                              period=base.time_step))
+                                                              plant_step=base.time_step, period=DAMAGE_PERIOD))
     builder.Connect(plant.get_body_poses_output_port(), oracle.GetInputPort("body_poses"))
     builder.Connect(lock_state, oracle.GetInputPort("lock_state"))
     builder.Connect(oracle.GetOutputPort("plug_desired_state"), plant.get_desired_state_input_port(lock.instance))
