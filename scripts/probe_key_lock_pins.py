@@ -89,9 +89,10 @@ def build(time_step, modulus, pins=True):
         builder.Connect(builder.AddSystem(ConstantVectorSource([rest])).get_output_port(), mux.get_input_port(1 + i))
         builder.Connect(builder.AddSystem(ConstantVectorSource([0.0])).get_output_port(),
                         mux.get_input_port(2 + n_pins + i))
-    builder.Connect(mux.get_output_port(), plant.get_desired_state_input_port(plant.GetModelInstanceByName("DefaultModelInstance")))
+    default = plant.GetModelInstanceByName("DefaultModelInstance")
+    builder.Connect(mux.get_output_port(), plant.get_desired_state_input_port(default))
     builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(1 + n_pins))).get_output_port(),
-                    plant.get_actuation_input_port(plant.GetModelInstanceByName("DefaultModelInstance")))
+                    plant.get_actuation_input_port(default))
     return builder.Build(), plant, pin_joints, mux
 
 

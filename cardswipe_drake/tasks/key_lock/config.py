@@ -1,8 +1,8 @@
 """The key-and-lock task's parameters: one dataclass tree, loaded from YAML with yaml_load_typed.
 
 Stage 1 (issue 13): the task owns its sections (`lock`, `locks`, `target_lock`, `blank`, `keys`, `held_key`,
-`key_damage`, `key_anchors`, `key_moves`); the package's own Scenario (time step, plant, controller, sensing, detector, sequencer) is reused
-as it is. A file such as scenarios/key-lock.yaml holds both: its top-level keys that name a Scenario field go to
+`key_damage`, `key_anchors`, `key_moves`); the package's own Scenario (time step, plant, controller, sensing,
+detector, sequencer) is reused as it is. A file such as scenarios/key-lock.yaml holds both: its top-level keys that name a Scenario field go to
 the Scenario (through the package's own loader and checks), the others to KeyLockConfig. When the Task
 interface lands (issue 12 §5), `Scenario.task = "key-lock"` selects this tree and these sections move under it.
 
@@ -451,6 +451,7 @@ def with_held_key(scenario: KeyLockScenario, name: str, target_lock: Optional[st
     return KeyLockScenario(base=scenario.base, task=validate(task))
 
 
-__all__ = ["LockPlacement", "LockConfig", "KeyConfig", "KeyBlankConfig", "KeyDamageConfig", "KeyAnchorsConfig", "KeyMoveDurations",
+__all__ = ["LockPlacement", "LockConfig", "KeyConfig", "KeyBlankConfig", "KeyDamageConfig", "KeyAnchorsConfig",
+           "KeyMoveDurations",
            "KeyLockConfig", "KeyLockScenario", "KeyLockConfigError", "load_key_lock_scenario", "validate", "mid_air",
            "with_held_key", "apply_override", "ScenarioError"]

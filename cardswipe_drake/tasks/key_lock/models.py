@@ -180,7 +180,8 @@ def add_lock(plant: MultibodyPlant, config: KeyLockConfig, placement: LockPlacem
     # A thin ring on the plug's face, so its turn shows.
     plant.RegisterVisualGeometry(plug, RigidTransform([R * 0.8, 0.0, 0.2e-3]), Cylinder(0.6e-3, 0.4e-3),
                                  "index_mark_visual", np.array([0.8, 0.1, 0.1, 1.0]))
-    return LockModel(name=placement.name, instance=instance, housing_body="lock_housing", plug_body="lock_plug", plug_joint=PLUG_JOINT,
+    return LockModel(name=placement.name, instance=instance, housing_body="lock_housing", plug_body="lock_plug",
+                     plug_joint=PLUG_JOINT,
                      X_WK=X_WK)
 
 

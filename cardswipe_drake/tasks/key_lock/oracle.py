@@ -8,10 +8,11 @@ revolute joint carries a stiff SAP implicit PD actuator (models.py), and this sy
   * Released, once the right key sits fully inserted with the plug at its locked angle (the pins at the shear
     line): the set point follows the plug, q_d = q + h v, v_d = v (h the plant's step), so the implicit PD's
     torque, -Kp (q_next - q_d) - Kd (v_next - v_d), is -(Kp h + Kd)(v_next - v): no spring, no drag, only an
-    added inertia of (Kp h + Kd) h = 6e-4 kg m^2 on the plug: 9 mN m at a 90 deg, 0.8 s turn's peak 14 rad/s^2. (The blade's
-    twist on the right key's turn peaks at 0.12 N m, which is the key taking up the keyway's play;
-    tests/test_key_lock_physics.py bounds it at 0.25 N m.) The desired state is an output computed from the plug's state at the start
-    of each step, so it is exact at every step; a lag of one step would turn it into a drag.
+    added inertia of (Kp h + Kd) h = 6e-4 kg m^2 on the plug: 9 mN m at the 14 rad/s^2 peak of a 90 deg, 0.8 s
+    turn. (The blade's twist on the right key's turn peaks at 0.12 N m, which is the key taking up the keyway's
+    play; tests/test_key_lock_physics.py bounds it at 0.25 N m.) The desired state is an output computed from
+    the plug's state at the start of each step, so it is exact at every step; a lag of one step would turn it
+    into a drag.
   * Locked again when the plug is back within `release_angle_deg` of locked and the key is no longer fully in.
 
 The verdict and the pins' state update at 100 Hz (`period`), the experimenter's rate of the damage monitors: a

@@ -22,10 +22,14 @@ PRE_INSERT = 0.015  # m: the tip this far out from the face before the insert
 
 @dc.dataclass(frozen=True)
 class InsertTurn:
-    """One scripted attempt. depth: how far the tip is aimed into the keyway (m; full = blade_length).
-    turn_deg: the turn commanded after the insert, in the opening direction (0: no turn). held_turn_deg: the key's roll about
-    its axis during the insert (180: turned over). offset: the tip's aim off the keyway's axis (x_K, y_K) (m),
-    the whole way in. With a detector in the station, its firing stops either move (the move source's stop)."""
+    """One scripted attempt.
+
+    depth: how far the tip is aimed into the keyway (m; full = blade_length).
+    turn_deg: the turn commanded after the insert, in the opening direction (0: no turn).
+    held_turn_deg: the key's roll about its axis during the insert (180: turned over).
+    offset: the tip's aim off the keyway's axis (x_K, y_K) (m), the whole way in.
+    With a detector in the station, its firing stops either move (the move source's stop); a stopped insert
+    ends the attempt."""
 
     depth: float
     turn_deg: float = 90.0
