@@ -2,9 +2,9 @@
 
 Stage 1 (issue 13): the task owns its sections (`lock`, `locks`, `target_lock`, `blank`, `keys`, `held_key`,
 `key_damage`, `key_anchors`, `key_moves`); the package's own Scenario (time step, plant, controller, sensing,
-detector, sequencer) is reused as it is. A file such as scenarios/key-lock.yaml holds both: its top-level keys that name a Scenario field go to
-the Scenario (through the package's own loader and checks), the others to KeyLockConfig. When the Task
-interface lands (issue 12 §5), `Scenario.task = "key-lock"` selects this tree and these sections move under it.
+detector, sequencer) is reused as it is. A file such as scenarios/key-lock.yaml holds both: its top-level keys
+that name a Scenario field go to the Scenario (through the package's own loader and checks), the others to
+KeyLockConfig. When the Task interface lands (issue 12 §5), `Scenario.task = "key-lock"` selects this tree and these sections move under it.
 
 Frames (docs/key_lock.md):
   lock frame K: origin at the centre of the keyway's mouth on the plug's face, z_K out of the face toward the
