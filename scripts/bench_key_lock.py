@@ -3,9 +3,13 @@
 For the right key (insert, turn 90 deg), the wrong key and a turned-over key, at time steps of 2, 1 and 0.5 ms:
 the outcome, the plug's final and largest angle, the key's roll against the plug and the blade's largest loads,
 so the 2 ms results can be compared with the finer steps'. Then, at 2 ms, the CPU time per step of the whole
-station and, from cProfile, the Python time of the lock oracle and the key damage monitor per step.
+station and, from cProfile, the Python time of the lock oracle and the key damage monitor per step. With
+--margin, the detector's margin instead: the largest cell coordinate |delta (tau - M) P| of the residual during
+the right key's insert and turn, aimed on the keyway's axis and 0.1 mm off it (the detector, calibrated in mid-air
+with 5000 samples, fires past 0.5).
 
     python scripts/bench_key_lock.py            # about a minute
+    python scripts/bench_key_lock.py --margin   # about 15 s
 """
 
 import argparse
@@ -14,8 +18,12 @@ import json
 import pstats
 import time
 
+import numpy as np
+
+from cardswipe_drake.tasks.key_lock.calibration import calibrate
 from cardswipe_drake.tasks.key_lock.config import KeyLockScenario, load_key_lock_scenario, with_held_key
-from cardswipe_drake.tasks.key_lock.scripted import InsertTurn, run_insert_turn
+from cardswipe_drake.simulation import make_simulator
+from cardswipe_drake.tasks.key_lock.scripted import InsertTurn, run_insert_turn, SETTLE
 from cardswipe_drake.tasks.key_lock.station import build_key_lock_station
 from cardswipe_drake.scenario import apply_override
 
@@ -66,12 +74,36 @@ def cost(repeats: int):
                 **{f"us_per_step_{k}_python": round(1e6 * v / r["steps"], 1) for k, v in python.items()})
 
 
+def margin():
+    scenario = scenario_at(0.002)
+    model = calibrate(scenario, samples=5000)
+    station = build_key_lock_station(with_held_key(scenario, "key_a"))
+    rows = []
+    for offset in ((0.0, 0.0), (1e-4, 0.0), (0.0, 1e-4)):
+        request = InsertTurn(depth=0.028, turn_deg=90.0, offset=offset)
+        simulators = []
+        r = run_insert_turn(station, request, simulators=simulators)
+        logs = station.logs(simulators[0].get_context())
+        t = logs["time"]
+        cells = np.abs(model.project(logs["external_torque_estimate"]) * model.delta).max(axis=1)
+        turn_start = SETTLE + request.insert_duration + request.hold
+        rows.append(dict(offset_mm=[1e3 * v for v in offset], success=r["success"],
+                         insert=round(float(cells[(t > SETTLE) & (t < turn_start)].max()), 3),
+                         turn=round(float(cells[t >= turn_start].max()), 3)))
+    return rows
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", default="0.002,0.001,0.0005", help="time steps, s")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--margin", action="store_true", help="the detector's margin instead (see above)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    if args.margin:
+        rows = margin()
+        print(json.dumps(rows, indent=1) if args.json else "\n".join(str(r) for r in rows))
+        return
     result = dict(outcomes=outcomes([float(s) for s in args.steps.split(",")]), cost=cost(args.repeats))
     if args.json:
         print(json.dumps(result, indent=1))

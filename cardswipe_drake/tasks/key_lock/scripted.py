@@ -40,8 +40,10 @@ class InsertTurn:
     hold: float = 0.3
 
 
-def run_insert_turn(station, request: InsertTurn, seed: Optional[int] = None) -> dict:
-    """Simulates the attempt; returns what the plant, the oracle and the damage monitor saw."""
+def run_insert_turn(station, request: InsertTurn, seed: Optional[int] = None, simulators: Optional[list] = None
+                    ) -> dict:
+    """Simulates the attempt; returns what the plant, the oracle and the damage monitor saw. `simulators`, if
+    given, receives the Simulator (for its context's logs: station.logs)."""
     held = np.radians(request.held_turn_deg)
     ox, oy = request.offset
     q_pre = solve_key_pose(station, key_pose_in_world(station, [ox, oy, PRE_INSERT], held),
@@ -50,6 +52,8 @@ def run_insert_turn(station, request: InsertTurn, seed: Optional[int] = None) ->
     q_turn = None if request.turn_deg == 0 else solve_key_pose(
         station, key_pose_in_world(station, [ox, oy, -request.depth], held + np.radians(request.turn_deg)), q_in)
     simulator = make_simulator(station, q_pre, seed=seed)
+    if simulators is not None:
+        simulators.append(simulator)
     context = simulator.get_mutable_context()
     source = station.systems["move_source"]
     source_context = source.GetMyMutableContextFromRoot(context)
