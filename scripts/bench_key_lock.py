@@ -22,7 +22,6 @@ import numpy as np
 
 from cardswipe_drake.tasks.key_lock.calibration import calibrate
 from cardswipe_drake.tasks.key_lock.config import KeyLockScenario, load_key_lock_scenario, with_held_key
-from cardswipe_drake.simulation import make_simulator
 from cardswipe_drake.tasks.key_lock.scripted import InsertTurn, run_insert_turn, SETTLE
 from cardswipe_drake.tasks.key_lock.station import build_key_lock_station
 from cardswipe_drake.scenario import apply_override

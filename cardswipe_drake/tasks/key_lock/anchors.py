@@ -22,7 +22,7 @@ times its yield, on a 90 deg turn of the right key).
 from __future__ import annotations
 
 import dataclasses as dc
-from typing import Dict, Optional
+from typing import Dict
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix

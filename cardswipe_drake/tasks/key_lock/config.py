@@ -26,7 +26,7 @@ from typing import List, Optional
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from ...scenario import Scenario, ScenarioError, apply_override, load_scenario
+from ...scenario import Scenario, load_scenario
 
 # EN 1303 (cylinders for locks), category of use 1: "keys shall resist a torque of 2.5 N m and still be
 # usable" (as summarised by lockwiki.com/index.php/EN_1303). The figure a key is rated to survive in twist.
@@ -452,6 +452,5 @@ def with_held_key(scenario: KeyLockScenario, name: str, target_lock: Optional[st
 
 
 __all__ = ["LockPlacement", "LockConfig", "KeyConfig", "KeyBlankConfig", "KeyDamageConfig", "KeyAnchorsConfig",
-           "KeyMoveDurations",
-           "KeyLockConfig", "KeyLockScenario", "KeyLockConfigError", "load_key_lock_scenario", "validate", "mid_air",
-           "with_held_key", "apply_override", "ScenarioError"]
+           "KeyMoveDurations", "KeyLockConfig", "KeyLockScenario", "KeyLockConfigError", "load_key_lock_scenario",
+           "validate", "mid_air", "with_held_key"]

@@ -14,7 +14,6 @@ import numpy as np
 from ...robot import WAM_HOME
 from ...simulation import make_simulator
 from .anchors import key_pose_in_world, solve_key_pose, straight_tip_path
-from .oracle import REASONS as LOCK_REASONS
 
 SETTLE = 0.2  # s at rest before the first move
 PRE_INSERT = 0.015  # m: the tip this far out from the face before the insert
@@ -89,8 +88,7 @@ def run_insert_turn(station, request: InsertTurn, seed: Optional[int] = None, si
         max_locked_plug_torque=float(damage[4]), sim_time=float(context.get_time()), wall_time=wall,
         steps=int(round(context.get_time() / station.scenario.time_step)),
         constrained=(bool(station.diagram.GetOutputPort("constrained").Eval(context)[0] > 0.5)
-                     if "detector" in station.systems else None),
-        reasons_known=LOCK_REASONS)
+                     if "detector" in station.systems else None))
 
 
 def _stopped(station, context) -> bool:

@@ -27,7 +27,7 @@ from ...sensing import add_torque_sensing
 from ...station import DAMAGE_PERIOD
 from .config import KeyLockConfig, KeyLockScenario
 from .damage import KeyDamageMonitor
-from .models import KeyModel, LockModel, X_GripKey, add_key, add_lock, exclude_collisions, key_mass
+from .models import KeyModel, LockModel, add_key, add_lock, exclude_collisions, key_mass
 from .oracle import LockOracle
 
 
@@ -188,4 +188,4 @@ def make_key_control_plant(task: KeyLockConfig) -> MultibodyPlant:
     return plant
 
 
-__all__ = ["KeyLockStation", "build_key_lock_station", "make_key_control_plant", "X_GripKey"]
+__all__ = ["KeyLockStation", "build_key_lock_station", "make_key_control_plant"]
