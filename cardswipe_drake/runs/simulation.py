@@ -176,6 +176,9 @@ def run_plan(station, plan: MotionPlan, progress: bool = False, record_html: Opt
         moves.SetTrajectory(moves.GetMyMutableContextFromRoot(context), plan.trajectory)
     decorate = inspector.decorate_replay if inspector is not None else None
     with meshcat_recording(station.meshcat, record_html, decorate=decorate):
+        # Pacing counts from the simulator's last statistics reset (Initialize): restart it here, or the time
+        # spent opening the recording lets a paced run catch up faster than real time.
+        simulator.ResetStatistics()
         wall_start = time.perf_counter()
         advance(simulator, context.get_time() + plan.duration, station, progress=progress, label=plan.name)
         wall = time.perf_counter() - wall_start
