@@ -76,6 +76,20 @@ def count(out):
         connection.close()
 
 
+def per_point_counts(out):
+    """{point: trials stored} of a sweep store (empty while it has none)."""
+    path = Path(out) / SWEEP_DB_FILENAME
+    if not path.exists():
+        return {}
+    connection = sqlite3.connect(path)
+    try:
+        return dict(connection.execute("SELECT point, COUNT(*) FROM trials GROUP BY point").fetchall())
+    except sqlite3.OperationalError:
+        return {}
+    finally:
+        connection.close()
+
+
 def marked_processes(marker):
     """PIDs of live Ray processes whose environment holds `marker` (Ray's processes inherit their starter's; other
     children of this test, such as multiprocessing's resource tracker, carry it too and are left alone)."""
@@ -278,7 +292,11 @@ def test_a_killed_ray_worker_is_retried_and_the_store_holds_each_trial_once(tmp_
     def kill_one_worker_mid_unit():
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and not killed:
-            if count(out) >= 1:
+            # Kill only when both units have delivered a trial and neither has finished: then whichever
+            # worker is killed had delivered something its retry must deliver again (a duplicate to drop).
+            # Waiting for the first trial alone can kill a worker that had delivered nothing yet (under load).
+            delivered = per_point_counts(out)
+            if len(delivered) == 2 and all(1 <= n <= 3 for n in delivered.values()):
                 for pid in marked_processes(ray_env):
                     try:
                         title = Path(f"/proc/{pid}/cmdline").read_bytes()
