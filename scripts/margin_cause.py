@@ -1,0 +1,129 @@
+"""Where a well-aimed slide's largest cell coordinate comes from (issue 9, the detector's margin).
+
+For each case (a scenario file and overrides: a reader pose) the detector is calibrated in mid-air as the
+experiments do. Then two kinds of well-aimed slide run without a detector, each twice, with the reader and in
+mid-air (the reader removed, the same plan, the same noise seed):
+  scripted    `swipe`'s plan (plan_swipe: 0.3 m/s, 0.29 s), what scripts/detector_margin.py measures;
+  sequencer   the sequencer's slide: from the insert point (the edge seated at the entry end) to the well-aimed
+              slide point past the exit end, along the straight edge path in move_duration.slide (0.4 s).
+The residual with the reader minus the residual in mid-air is the torque the reader's contacts add (the head's
+press and rub, any wall); the mid-air residual is the motion's own tracking error. Each is projected on the
+model's principal axes; a coordinate of 0.5 or more (in cells, at the model's delta) leaves S = {0}. Printed per
+case and kind: the largest coordinate with the reader, in mid-air and of the contact part alone, each in N m
+(coordinate / delta) too, the component and the time from the slide's start.
+
+    python scripts/margin_cause.py                # the default pose, both readings, and the pose grid (narrow)
+    python scripts/margin_cause.py --json out.json
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from cardswipe_drake.calibration import SIGNAL_PORTS, calibrate
+from cardswipe_drake.poses import IkError, card_pose_in_world, solve_card_pose, straight_edge_path
+from cardswipe_drake.robot import WAM_HOME
+from cardswipe_drake.scenario import apply_override, load_scenario
+from cardswipe_drake.simulation import SETTLE_TIME, SwipeRequest, advance, make_simulator, plan_swipe, slot_path
+from cardswipe_drake.station import build_station
+
+ROOT = Path(__file__).resolve().parents[1]
+NARROW = str(ROOT / "scenarios" / "narrow-anchors.yaml")
+
+
+def pose_overrides(point: dict) -> list:
+    return [f"{key}={json.dumps(value)}" for key, value in point.items()]
+
+
+def grid_cases():
+    import yaml
+    points = yaml.safe_load((ROOT / "studies" / "reader-poses.yaml").read_text())
+    return [(f"narrow {p['reader.slot_floor_position']} yaw {p['reader.yaw_deg']:+g}", NARROW, pose_overrides(p))
+            for p in points]
+
+
+def _scripted_run(scenario, direction):
+    station = build_station(scenario, with_reader_oracle=False)
+    plan = plan_swipe(station, SwipeRequest(direction=direction))
+    simulator = make_simulator(station, plan.q_initial)
+    station.systems["move_source"].SetTrajectory(
+        station.systems["move_source"].GetMyMutableContextFromRoot(simulator.get_mutable_context()), plan.trajectory)
+    advance(simulator, plan.duration, station)
+    return station.logs(simulator.get_context()), SETTLE_TIME
+
+
+def _sequencer_run(scenario, direction):
+    station = build_station(scenario, with_reader_oracle=False)
+    start, end = slot_path(scenario, SwipeRequest(direction=direction))
+    q_insert = solve_card_pose(station, card_pose_in_world(station, start), WAM_HOME)
+    q_slide = solve_card_pose(station, card_pose_in_world(station, end), q_insert)
+    simulator = make_simulator(station, q_insert)
+    context = simulator.get_mutable_context()
+    advance(simulator, SETTLE_TIME, station)
+    duration = scenario.sequencer.move_duration.slide
+    path = straight_edge_path(station, q_insert, q_slide, duration)
+    path.shiftRight(context.get_time())
+    source = station.systems["move_source"]
+    source.SetTrajectory(source.GetMyMutableContextFromRoot(context), path)
+    advance(simulator, SETTLE_TIME + duration + 0.3, station)
+    return station.logs(context), SETTLE_TIME
+
+
+def _coordinates(model, torques):
+    return np.abs((torques - model.mean) @ model.components.T * model.delta)
+
+
+def measure(scenario, model, kind: str, direction: str) -> dict:
+    run = _scripted_run if kind == "scripted" else _sequencer_run
+    port = SIGNAL_PORTS[model.signal]
+    logs, t0 = run(scenario, direction)
+    air, _ = run(apply_override(scenario, "reader.present=false"), direction)
+    n = min(len(logs["time"]), len(air["time"]))
+    with_reader, mid_air = logs[port][:n], air[port][:n]
+    out = {}
+    for name, torques, centred in (("reader", with_reader, True), ("mid_air", mid_air, True),
+                                   ("contact_part", with_reader - mid_air, False)):
+        c = _coordinates(model, torques) if centred else np.abs(torques @ model.components.T * model.delta)
+        k, j = np.unravel_index(np.argmax(c), c.shape)
+        out[name] = dict(largest=round(float(c[k, j]), 3), n_m=round(float(c[k, j] / model.delta), 3),
+                         component=int(j) + 1, t_ms=round(1e3 * (logs["time"][k] - t0)),
+                         residual_at_peak=[round(float(v), 2) for v in torques[k]])
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--samples", type=int, default=8000, help="calibration samples (the tests' n)")
+    parser.add_argument("--json", help="also write the results here")
+    parser.add_argument("--only", help="only cases whose name contains this")
+    args = parser.parse_args()
+    cases = [("faces (default) default pose", None, [])] + grid_cases()
+    results = {}
+    for name, path, overrides in cases:
+        if args.only and args.only not in name:
+            continue
+        try:
+            scenario = load_scenario(path, overrides)
+            model, _ = calibrate(scenario, samples=args.samples, progress=False)
+            result = {f"{kind} {direction}": measure(scenario, model, kind, direction)
+                      for kind in ("scripted", "sequencer") for direction in ("down", "up")}
+        except IkError as e:
+            result = {"unreachable": str(e)[:200]}
+        results[name] = result
+        print(name, flush=True)
+        for key, value in result.items():
+            if isinstance(value, str):
+                print("  ", key, value)
+                continue
+            print(f"   {key:15s} " + "  ".join(
+                f"{part} {v['largest']:.3f} ({v['n_m']:.2f} N m, PC{v['component']}, {v['t_ms']:+d} ms)"
+                for part, v in value.items()), flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
