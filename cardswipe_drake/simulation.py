@@ -16,7 +16,8 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from tqdm import tqdm
 
-from .poses import card_pose_in_world, polyline_trajectory, solve_card_pose, straight_line_trajectory
+from .poses import (card_pose_in_world, polyline_trajectory, solve_card_pose, straight_edge_path,
+                    straight_line_trajectory)
 from .robot import WAM_HOME
 from .scenario import Scenario, apply_override
 
@@ -114,6 +115,19 @@ def plan_swipe(station, request: SwipeRequest = SwipeRequest(), settle: float = 
     q0 = solve_card_pose(station, card_pose_in_world(station, start, request.tilt_deg), WAM_HOME)
     trajectory = polyline_trajectory(station, [start, end], [duration], settle, q0, tilt_deg=request.tilt_deg)
     return MotionPlan(f"swipe-{request.direction}", q0, trajectory, settle + duration + 0.3)
+
+
+def plan_sequencer_slide(station, request: SwipeRequest = SwipeRequest(), settle: float = SETTLE_TIME) -> MotionPlan:
+    """The same well-aimed slide as the sequencer moves it (the kind of move the detector is calibrated on): from
+    the insert point (the edge seated at the entry end) to the slide point past the exit end, along the straight
+    edge path in the scenario's move_duration.slide (0.4 s; plan_swipe's 0.3 m/s takes 0.29 s), then hold."""
+    start, end = slot_path(station.scenario, request)
+    q_insert = solve_card_pose(station, card_pose_in_world(station, start, request.tilt_deg), WAM_HOME)
+    q_slide = solve_card_pose(station, card_pose_in_world(station, end, request.tilt_deg), q_insert)
+    duration = station.scenario.sequencer.move_duration.slide
+    trajectory = straight_edge_path(station, q_insert, q_slide, duration)
+    trajectory.shiftRight(settle)
+    return MotionPlan(f"sequencer-slide-{request.direction}", q_insert, trajectory, settle + duration + 0.3)
 
 
 def plan_motion(station, motion: str, duration: Optional[float] = None, speed: float = 0.3) -> MotionPlan:

@@ -4,18 +4,19 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from .simulation import SwipeRequest, make_simulator, plan_swipe, run_plan
+from .simulation import MotionPlan, SwipeRequest, make_simulator, plan_swipe, run_plan
 
 
 def swipe(station, request: SwipeRequest = SwipeRequest(), progress: bool = False,
-          record_html: Optional[str] = None, realtime_rate: float = 0.0) -> Dict:
+          record_html: Optional[str] = None, realtime_rate: float = 0.0, plan: Optional[MotionPlan] = None) -> Dict:
     """Runs one slide and returns the run summary plus the reader's verdict:
     read, message (None unless read), reason (None on a read, else why the last attempt failed, or
     missed_slot), pass_speed_m_s (min, mean, max of the pass that decided), attempts, constrained
-    (None without a detector), damaged and max_bend_deg. `realtime_rate`: see simulation.make_simulator."""
+    (None without a detector), damaged and max_bend_deg. `realtime_rate`: see simulation.make_simulator. `plan`:
+    another plan of the request's slide (e.g. simulation.plan_sequencer_slide) instead of plan_swipe's."""
     if "reader" not in station.systems:
         raise ValueError("swipe: the station was built without the card reader oracle")
-    plan = plan_swipe(station, request)
+    plan = plan or plan_swipe(station, request)
     simulator = make_simulator(station, plan.q_initial, realtime_rate=realtime_rate)
     summary = run_plan(station, plan, progress=progress, record_html=record_html, simulator=simulator)
     context = simulator.get_mutable_context()

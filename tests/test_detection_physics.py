@@ -33,8 +33,8 @@ from cardswipe_drake.detector import BackgroundModel
 from cardswipe_drake.poses import card_pose_in_world, solve_card_pose
 from cardswipe_drake.robot import WAM_HOME
 from cardswipe_drake.scenario import load_scenario
-from cardswipe_drake.simulation import (SETTLE_TIME, SwipeRequest, advance, make_simulator,
-                                        plan_motion, run_plan, slot_path, summarize)
+from cardswipe_drake.simulation import (SETTLE_TIME, SwipeRequest, advance, make_simulator, plan_motion,
+                                        plan_sequencer_slide, run_plan, slot_path, summarize)
 from cardswipe_drake.station import build_station
 from cardswipe_drake.swipe import swipe
 
@@ -220,12 +220,25 @@ def test_in_the_diagram_a_well_aimed_swipe_reads_and_is_not_stopped_with_the_nar
     assert summary["read"] and not summary["constrained"]
 
 
+def test_in_the_diagram_the_sequencers_well_aimed_slide_reads_and_is_not_stopped_with_the_paper_regions_calibration(
+        scenario, model):
+    """The experiments' own kind of slide (plan_sequencer_slide: insert point to slide point along the straight
+    edge path in move_duration.slide), with the detector calibrated on the paper's end-face regions (the
+    default): the head's rub projects to about 0.30 of a cell, the motion's own tracking error to 0.13-0.21
+    (python scripts/margin_cause.py), so the slide runs and the card reads."""
+    station = build_station(scenario, detector=model, detector_signal=model.signal)
+    for direction in ("down", "up"):
+        request = SwipeRequest(direction=direction)
+        summary = swipe(station, request, plan=plan_sequencer_slide(station, request))
+        assert summary["read"] and not summary["constrained"], (direction, summary["reason"])
+
+
 @pytest.mark.xfail(strict=True, reason=(
-    "measured, docs/results/detectors_faces.md: calibrated on the paper's end-face regions (the default), the "
-    "residual grid's principal axes turn (PC3 takes 0.15 of J3), so the head's rub on J1 and J3 during a "
-    "well-aimed slide projects to 0.52 of a cell at delta = 0.75 (0.46 with the narrow calibration) and the "
-    "detector stops it; at n = 37790 it stops the bottom-up one, for every delta <= 0.75 (delta >= 0.9 stops all "
-    "three clear runs). Strict: this passes once the detector tolerates a good slide under this calibration."))
+    "measured, python scripts/margin_cause.py: swipe's own scripted slide (plan_swipe, 0.3 m/s, 0.29 s: about "
+    "1.9x the acceleration of the sequencer's 0.4 s slide, which the calibration moves) adds 0.15 of a cell of "
+    "tracking error to the head's rub (0.37 of a cell on J1 and J3), 0.515 in all, and the detector stops it. The "
+    "experiments never make this move; the test above runs the one they make. Strict: it passes if the detector "
+    "ever tolerates motion faster than its calibration."))
 def test_in_the_diagram_a_well_aimed_swipe_reads_and_is_not_stopped_with_the_paper_regions_calibration(
         scenario, model):
     summary = _well_aimed_swipe(scenario, model)
