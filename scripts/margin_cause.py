@@ -4,8 +4,9 @@ For each case (a scenario file and overrides: a reader pose) the detector is cal
 experiments do. Then two kinds of well-aimed slide run without a detector, each twice, with the reader and in
 mid-air (the reader removed, the same plan, the same noise seed):
   scripted    `swipe`'s plan (plan_swipe: 0.3 m/s, 0.29 s), what scripts/detector_margin.py measures;
-  sequencer   the sequencer's slide: from the insert point (the edge seated at the entry end) to the well-aimed
-              slide point past the exit end, along the straight edge path in move_duration.slide (0.4 s).
+  sequencer   the sequencer's slide (simulation.plan_sequencer_slide): from the insert point (the edge seated at
+              the entry end) to the well-aimed slide point past the exit end, along the straight edge path in
+              move_duration.slide (0.4 s).
 The residual with the reader minus the residual in mid-air is the torque the reader's contacts add (the head's
 press and rub, any wall); the mid-air residual is the motion's own tracking error. Each is projected on the
 model's principal axes; a coordinate of 0.5 or more (in cells, at the model's delta) leaves S = {0}. Printed per
@@ -21,12 +22,13 @@ import json
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from cardswipe_drake.calibration import SIGNAL_PORTS, calibrate
-from cardswipe_drake.poses import IkError, card_pose_in_world, solve_card_pose, straight_edge_path
-from cardswipe_drake.robot import WAM_HOME
+from cardswipe_drake.poses import IkError
 from cardswipe_drake.scenario import apply_override, load_scenario
-from cardswipe_drake.simulation import SETTLE_TIME, SwipeRequest, advance, make_simulator, plan_swipe, slot_path
+from cardswipe_drake.simulation import (SETTLE_TIME, SwipeRequest, make_simulator, plan_sequencer_slide, plan_swipe,
+                                        run_plan)
 from cardswipe_drake.station import build_station
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,37 +40,17 @@ def pose_overrides(point: dict) -> list:
 
 
 def grid_cases():
-    import yaml
     points = yaml.safe_load((ROOT / "studies" / "reader-poses.yaml").read_text())
     return [(f"narrow {p['reader.slot_floor_position']} yaw {p['reader.yaw_deg']:+g}", NARROW, pose_overrides(p))
             for p in points]
 
 
-def _scripted_run(scenario, direction):
+def _run(scenario, direction, planner):
     station = build_station(scenario, with_reader_oracle=False)
-    plan = plan_swipe(station, SwipeRequest(direction=direction))
+    plan = planner(station, SwipeRequest(direction=direction))
     simulator = make_simulator(station, plan.q_initial)
-    station.systems["move_source"].SetTrajectory(
-        station.systems["move_source"].GetMyMutableContextFromRoot(simulator.get_mutable_context()), plan.trajectory)
-    advance(simulator, plan.duration, station)
+    run_plan(station, plan, simulator=simulator)
     return station.logs(simulator.get_context()), SETTLE_TIME
-
-
-def _sequencer_run(scenario, direction):
-    station = build_station(scenario, with_reader_oracle=False)
-    start, end = slot_path(scenario, SwipeRequest(direction=direction))
-    q_insert = solve_card_pose(station, card_pose_in_world(station, start), WAM_HOME)
-    q_slide = solve_card_pose(station, card_pose_in_world(station, end), q_insert)
-    simulator = make_simulator(station, q_insert)
-    context = simulator.get_mutable_context()
-    advance(simulator, SETTLE_TIME, station)
-    duration = scenario.sequencer.move_duration.slide
-    path = straight_edge_path(station, q_insert, q_slide, duration)
-    path.shiftRight(context.get_time())
-    source = station.systems["move_source"]
-    source.SetTrajectory(source.GetMyMutableContextFromRoot(context), path)
-    advance(simulator, SETTLE_TIME + duration + 0.3, station)
-    return station.logs(context), SETTLE_TIME
 
 
 def _coordinates(model, torques):
@@ -76,10 +58,10 @@ def _coordinates(model, torques):
 
 
 def measure(scenario, model, kind: str, direction: str) -> dict:
-    run = _scripted_run if kind == "scripted" else _sequencer_run
+    planner = plan_swipe if kind == "scripted" else plan_sequencer_slide
     port = SIGNAL_PORTS[model.signal]
-    logs, t0 = run(scenario, direction)
-    air, _ = run(apply_override(scenario, "reader.present=false"), direction)
+    logs, t0 = _run(scenario, direction, planner)
+    air, _ = _run(apply_override(scenario, "reader.present=false"), direction, planner)
     n = min(len(logs["time"]), len(air["time"]))
     with_reader, mid_air = logs[port][:n], air[port][:n]
     out = {}

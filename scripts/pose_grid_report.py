@@ -1,0 +1,129 @@
+"""The reader-pose map of issue 9 §3 from sweep exports (sweep_trials.csv): per pose and direction, Exp. 2 with
+learning against without, the first read, the rate after it, damage, and whether the goal is met (learning at
+least 40 percentage points above no learning, no card damaged with the detector on).
+
+    python scripts/pose_grid_report.py docs/results/poses/sweep_trials.csv docs/results/poses/grid_learning_trials.csv \
+        docs/results/poses/grid_nolearning_trials.csv --markdown docs/results/poses/grid.md \
+        --figure docs/results/poses/grid_map.png
+"""
+
+import argparse
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from cardswipe_drake.report import wilson_interval  # noqa: E402
+
+GOAL_POINTS = 40.0
+DIRECTIONS = (("top-down", "exp2/top-down", "exp2/top-down-no-learning"),
+              ("bottom-up", "exp2/bottom-up", "exp2/bottom-up-no-learning"))
+
+
+def _truthy(text: str) -> bool:
+    return text in ("1", "True", "true")
+
+
+def load(paths):
+    """(pose label) -> condition -> sorted [(trial index, success, damaged)], and each pose's (position, yaw)."""
+    units, poses = defaultdict(lambda: defaultdict(dict)), {}
+    for path in paths:
+        with open(path, newline="") as f:
+            for row in csv.DictReader(f):
+                label = row["point_label"]
+                trial = int(row["trial_index"])
+                record = (_truthy(row["success"]), _truthy(row["damaged"]))
+                stored = units[label][row["condition"]].get(trial)
+                if stored is not None and stored != record:
+                    raise SystemExit(f"{path}: {label} {row['condition']} trial {trial} differs from another file")
+                units[label][row["condition"]][trial] = record
+                poses[label] = _pose(label)
+    return units, poses
+
+
+def _pose(label: str):
+    position = json.loads(label.split("reader.slot_floor_position=", 1)[1].split("]", 1)[0] + "]")
+    yaw = float(label.split("reader.yaw_deg=", 1)[1])
+    return np.array(position), yaw
+
+
+def summarize(trials: dict) -> dict:
+    indices = sorted(trials)
+    successes = [trials[i][0] for i in indices]
+    first = next((i for i in indices if trials[i][0]), None)
+    after = [trials[i][0] for i in indices if first is not None and i > first]
+    return dict(n=len(indices), reads=sum(successes), damaged=sum(trials[i][1] for i in indices), first=first,
+                after=(sum(after), len(after)))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("csv", nargs="+", help="sweep_trials.csv exports (trials met twice must agree)")
+    parser.add_argument("--markdown", help="write the table here")
+    parser.add_argument("--figure", help="write the map here (PNG)")
+    args = parser.parse_args()
+    units, poses = load(args.csv)
+    order = sorted(units, key=lambda label: (tuple(poses[label][0]), poses[label][1]))
+    lines = ["| pose (slot floor, yaw) | direction | learning: reads (95% CI) | first read; after it | no learning "
+             "(95% CI) | difference, points | damaged (learning, no learning) | goal met |",
+             "|---|---|---|---|---|---|---|---|"]
+    cells = {d[0]: [] for d in DIRECTIONS}
+    for label in order:
+        position, yaw = poses[label]
+        for name, learning_key, random_key in DIRECTIONS:
+            if learning_key not in units[label] or random_key not in units[label]:
+                cells[name].append((np.nan, "not run"))
+                continue
+            learn, rand = summarize(units[label][learning_key]), summarize(units[label][random_key])
+            diff = 100.0 * (learn["reads"] / learn["n"] - rand["reads"] / rand["n"])
+            met = diff >= GOAL_POINTS and learn["damaged"] == 0 and rand["damaged"] == 0
+            ci_l, ci_r = wilson_interval(learn["reads"], learn["n"]), wilson_interval(rand["reads"], rand["n"])
+            cells[name].append((diff, f"{learn['reads']}/{learn['n']} vs {rand['reads']}/{rand['n']} ({diff:+.0f})"))
+            first = "none" if learn["first"] is None else f"{learn['first']}; {learn['after'][0]}/{learn['after'][1]}"
+            lines.append(
+                f"| [{position[0]:.2f}, {position[1]:.2f}, {position[2]:.2f}], {yaw:+.0f}° | {name} | "
+                f"{learn['reads']}/{learn['n']} [{ci_l[0]:.2f}, {ci_l[1]:.2f}] | {first} | "
+                f"{rand['reads']}/{rand['n']} [{ci_r[0]:.2f}, {ci_r[1]:.2f}] | {diff:+.0f} | "
+                f"{learn['damaged']}, {rand['damaged']} | {'**yes**' if met else 'no'} |")
+    text = "\n".join(lines)
+    print(text)
+    if args.markdown:
+        Path(args.markdown).write_text(text + "\n")
+    if args.figure:
+        _figure(order, poses, cells, args.figure)
+    return 0
+
+
+def _figure(order, poses, cells, out):
+    """A pose-by-direction map: each cell coloured by learning minus no learning, annotated with both rates."""
+    default = np.array([0.80, 0.0, 0.60])
+    names = [d[0] for d in DIRECTIONS]
+    values = np.array([[cells[name][i][0] for name in names] for i in range(len(order))], dtype=float)
+    fig, ax = plt.subplots(figsize=(7.5, 0.55 * len(order) + 1.6))
+    image = ax.imshow(np.ma.masked_invalid(values), cmap="RdYlGn", vmin=-20, vmax=80, aspect="auto")
+    for i in range(len(order)):
+        for j, name in enumerate(names):
+            value, text = cells[name][i]
+            ax.text(j, i, text, ha="center", va="center", fontsize=8,
+                    fontweight="bold" if np.isfinite(value) and value >= GOAL_POINTS else "normal")
+    labels = []
+    for label in order:
+        position, yaw = poses[label]
+        dx, dy, dz = 100 * (position - default)
+        labels.append(f"dx {dx:+.0f}, dy {dy:+.0f}, dz {dz:+.0f} cm, yaw {yaw:+.0f}°")
+    ax.set_yticks(range(len(order)), labels, fontsize=8)
+    ax.set_xticks(range(len(names)), names)
+    ax.set_title("Exp. 2 per reader pose (narrow reading): learning vs no learning\n"
+                 f"bold: learning at least {GOAL_POINTS:.0f} points above no learning", fontsize=9)
+    fig.colorbar(image, ax=ax, label="learning minus no learning, points")
+    fig.savefig(out, dpi=120, bbox_inches="tight")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
