@@ -14,7 +14,9 @@ case and kind: the largest coordinate with the reader, in mid-air and of the con
 (coordinate / delta) too, the component and the time from the slide's start.
 
     python scripts/margin_cause.py                # the default pose, both readings, and the pose grid (narrow)
-    python scripts/margin_cause.py --json out.json
+    python scripts/margin_cause.py --json out.json --markdown out.md
+    python scripts/margin_cause.py --from-json out.json --markdown out.md   # the table again, without running
+    python scripts/margin_cause.py --speed-scan   # mid-air residual of the scripted slide vs its speed
 """
 
 import argparse
@@ -80,7 +82,17 @@ def main() -> int:
     parser.add_argument("--samples", type=int, default=8000, help="calibration samples (the tests' n)")
     parser.add_argument("--json", help="also write the results here")
     parser.add_argument("--only", help="only cases whose name contains this")
+    parser.add_argument("--markdown", help="also write the table here")
+    parser.add_argument("--from-json", help="make the table from an earlier --json instead of running")
+    parser.add_argument("--speed-scan", action="store_true",
+                        help="only the largest mid-air residual of swipe's slide at 0.3, 0.22, 0.15 m/s and of the "
+                             "sequencer's slide (default scenario and pose)")
     args = parser.parse_args()
+    if args.speed_scan:
+        return speed_scan()
+    if args.from_json:
+        Path(args.markdown or "/dev/stdout").write_text(markdown(json.loads(Path(args.from_json).read_text())))
+        return 0
     cases = [("faces (default) default pose", None, [])] + grid_cases()
     results = {}
     for name, path, overrides in cases:
@@ -104,7 +116,45 @@ def main() -> int:
                 for part, v in value.items()), flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
+    if args.markdown:
+        Path(args.markdown).write_text(markdown(results))
     return 0
+
+
+def speed_scan() -> int:
+    """The motion's own tracking error grows with the slide's acceleration (~ speed squared): mid-air, no reader."""
+    scenario = apply_override(load_scenario(), "reader.present=false")
+    port = SIGNAL_PORTS[scenario.detector.signal]
+    for direction in ("down", "up"):
+        runs = [(f"scripted {speed} m/s", lambda st, r, v=speed: plan_swipe(st, SwipeRequest(r.direction, speed=v)))
+                for speed in (0.3, 0.22, 0.15)] + [("sequencer's slide (0.4 s)", plan_sequencer_slide)]
+        for name, planner in runs:
+            logs, t0 = _run(scenario, direction, planner)
+            residual = np.abs(logs[port])
+            k = residual.max(axis=1).argmax()
+            print(f"{direction} {name}: largest |residual| {residual[k].max():.2f} N m on J{residual[k].argmax() + 1} "
+                  f"at {1e3 * (logs['time'][k] - t0):+.0f} ms", flush=True)
+    return 0
+
+
+def markdown(results: dict) -> str:
+    """One row per case and direction: the scripted slide, then the sequencer's, each as the largest coordinate
+    with the reader (component, ms after the slide's start), in mid-air, and of the contact part alone."""
+    def cell(v):
+        return f"{v['largest']:.2f} (PC{v['component']}, {v['t_ms']:+d} ms)"
+    lines = ["| case | direction | scripted: with reader | mid-air | contact part | sequencer's slide: with reader | "
+             "mid-air | contact part |", "|---|---|---|---|---|---|---|---|"]
+    for name, result in results.items():
+        if "unreachable" in result:
+            lines.append(f"| {name} | – | unreachable: {result['unreachable'][:80]} | | | | | |")
+            continue
+        for direction in ("down", "up"):
+            s, q = result[f"scripted {direction}"], result[f"sequencer {direction}"]
+            lines.append(f"| {name} | {direction} | " + " | ".join(
+                [f"**{cell(s['reader'])}**" if s["reader"]["largest"] >= 0.5 else cell(s["reader"]),
+                 cell(s["mid_air"]), cell(s["contact_part"]), cell(q["reader"]), cell(q["mid_air"]),
+                 cell(q["contact_part"])]) + " |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
