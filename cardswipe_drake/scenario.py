@@ -113,7 +113,11 @@ class DamageConfig:
 class DetectorConfig:
     """The background model (paper §IV): discretisation sensitivity and components."""
 
-    delta: float = 0.75  # 1/N m: cell size 1/delta in PCA coordinates (the paper: 1/4)
+    # 1/N m: cell size 1/delta in PCA coordinates (the paper: 1/4). The largest of compare_detectors' grid whose
+    # well-aimed sequencer slide stays below 0.4 of a cell (0.5 leaves S = {0}) at all nine reader poses of
+    # studies/reader-poses.yaml, calibrated at each: 0.23-0.38 (scripts/margin_cause.py; 0.9 would give up to
+    # 0.46); it detects all 11 wall cases before the card is forced out (docs/results/detectors_faces.md).
+    delta: float = 0.75
     components: int = 7
     signal: str = "residual"  # the paper's raw joint torque; "residual" = measured - expected
 
