@@ -91,6 +91,20 @@ def main() -> int:
                 f"{learn['reads']}/{learn['n']} [{ci_l[0]:.2f}, {ci_l[1]:.2f}] | {first} | "
                 f"{rand['reads']}/{rand['n']} [{ci_r[0]:.2f}, {ci_r[1]:.2f}] | {diff:+.0f} | "
                 f"{learn['damaged']}, {rand['damaged']} | {'**yes**' if met else 'no'} |")
+    lines += ["", "| direction | poses | goal met | no learning, pooled (95% CI) | learning after its first read, pooled | "
+              "no first read in the learning run | learning: first read, median trial |", "|---|---|---|---|---|---|---|"]
+    for name, learning_key, random_key in DIRECTIONS:
+        pairs = [(summarize(units[label][learning_key]), summarize(units[label][random_key])) for label in order
+                 if learning_key in units[label] and random_key in units[label]]
+        met = sum(1 for value, _ in cells[name] if np.isfinite(value) and value >= GOAL_POINTS)
+        reads, n = sum(r["reads"] for _, r in pairs), sum(r["n"] for _, r in pairs)
+        after = [sum(l["after"][i] for l, _ in pairs) for i in (0, 1)]
+        firsts = [l["first"] for l, _ in pairs if l["first"] is not None]
+        ci = wilson_interval(reads, n)
+        lines.append(f"| {name} | {len(pairs)} | {met} | {reads}/{n} = {100 * reads / n:.1f}% [{100 * ci[0]:.1f}, "
+                     f"{100 * ci[1]:.1f}] | {after[0]}/{after[1]} = {100 * after[0] / max(after[1], 1):.0f}% | "
+                     f"{sum(1 for l, _ in pairs if l['first'] is None)} | "
+                     f"{np.median(firsts) if firsts else 'none':g} |")
     text = "\n".join(lines)
     print(text)
     if args.markdown:
