@@ -78,13 +78,15 @@ def main() -> int:
         position, yaw = poses[label]
         for name, learning_key, random_key in DIRECTIONS:
             if learning_key not in units[label] or random_key not in units[label]:
-                cells[name].append((np.nan, "not run"))
+                cells[name].append((np.nan, "not run", False))
                 continue
             learn, rand = summarize(units[label][learning_key]), summarize(units[label][random_key])
             diff = 100.0 * (learn["reads"] / learn["n"] - rand["reads"] / rand["n"])
             met = diff >= GOAL_POINTS and learn["damaged"] == 0 and rand["damaged"] == 0
+            damage = f", {learn['damaged'] + rand['damaged']} damaged" if learn["damaged"] + rand["damaged"] else ""
+            cells[name].append((diff, f"{learn['reads']}/{learn['n']} vs {rand['reads']}/{rand['n']} ({diff:+.0f}){damage}",
+                                met))
             ci_l, ci_r = wilson_interval(learn["reads"], learn["n"]), wilson_interval(rand["reads"], rand["n"])
-            cells[name].append((diff, f"{learn['reads']}/{learn['n']} vs {rand['reads']}/{rand['n']} ({diff:+.0f})"))
             first = "none" if learn["first"] is None else f"{learn['first']}; {learn['after'][0]}/{learn['after'][1]}"
             lines.append(
                 f"| [{position[0]:.2f}, {position[1]:.2f}, {position[2]:.2f}], {yaw:+.0f}° | {name} | "
@@ -96,7 +98,7 @@ def main() -> int:
     for name, learning_key, random_key in DIRECTIONS:
         pairs = [(summarize(units[label][learning_key]), summarize(units[label][random_key])) for label in order
                  if learning_key in units[label] and random_key in units[label]]
-        met = sum(1 for value, _ in cells[name] if np.isfinite(value) and value >= GOAL_POINTS)
+        met = sum(1 for *_, goal in cells[name] if goal)
         reads, n = sum(r["reads"] for _, r in pairs), sum(r["n"] for _, r in pairs)
         after = [sum(l["after"][i] for l, _ in pairs) for i in (0, 1)]
         firsts = [l["first"] for l, _ in pairs if l["first"] is not None]
@@ -123,9 +125,8 @@ def _figure(order, poses, cells, out):
     image = ax.imshow(np.ma.masked_invalid(values), cmap="RdYlGn", vmin=-20, vmax=80, aspect="auto")
     for i in range(len(order)):
         for j, name in enumerate(names):
-            value, text = cells[name][i]
-            ax.text(j, i, text, ha="center", va="center", fontsize=8,
-                    fontweight="bold" if np.isfinite(value) and value >= GOAL_POINTS else "normal")
+            value, text, met = cells[name][i]
+            ax.text(j, i, text, ha="center", va="center", fontsize=8, fontweight="bold" if met else "normal")
     labels = []
     for label in order:
         position, yaw = poses[label]
@@ -134,7 +135,7 @@ def _figure(order, poses, cells, out):
     ax.set_yticks(range(len(order)), labels, fontsize=8)
     ax.set_xticks(range(len(names)), names)
     ax.set_title("Exp. 2 per reader pose (narrow reading): learning vs no learning\n"
-                 f"bold: learning at least {GOAL_POINTS:.0f} points above no learning", fontsize=9)
+                 f"bold: the goal (learning at least {GOAL_POINTS:.0f} points above no learning, no card damaged)", fontsize=9)
     fig.colorbar(image, ax=ax, label="learning minus no learning, points")
     fig.savefig(out, dpi=120, bbox_inches="tight")
 
