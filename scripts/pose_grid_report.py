@@ -68,6 +68,9 @@ def main() -> int:
     parser.add_argument("--markdown", help="write the table here")
     parser.add_argument("--figure", help="write the map here (PNG)")
     args = parser.parse_args()
+    missing = [path for path in args.csv if not Path(path).is_file()]
+    if missing:
+        parser.error(f"{missing[0]}: no such file (expected a sweep_trials.csv export)")  # exit 2
     units, poses = load(args.csv)
     order = sorted(units, key=lambda label: (tuple(poses[label][0]), poses[label][1]))
     lines = ["| pose (slot floor, yaw) | direction | learning: reads (95% CI) | first read; after it | no learning "

@@ -40,6 +40,9 @@ def main() -> int:
     parser.add_argument("stores", nargs="+", help="sweep.sqlite files")
     parser.add_argument("--markdown", help="also write the table here")
     args = parser.parse_args()
+    missing = [path for path in args.stores if not Path(path).is_file()]
+    if missing:
+        parser.error(f"{missing[0]}: no such file (expected a sweep.sqlite store)")  # exit 2
     rows = ["| pose | condition | reads / trials | first read | inserts stopped | slides stopped | slides read |",
             "|---|---|---|---|---|---|---|"]
     for store in args.stores:
