@@ -86,6 +86,11 @@ class ReaderConfig:
     speed_min: float = 0.076  # m/s (3 in/s, ID TECH MiniMag)
     speed_max: float = 1.52  # m/s (60 in/s)
     stop_time: float = 0.02  # s without motion in mid-pass counts as stopped
+    # The read model's own thresholds (reader/stripe.py ReaderSpec says why each has its value).
+    stop_speed: float = 0.02  # m/s: below this windowed speed the stripe stands still (a quarter of speed_min)
+    speed_window: float = 0.01  # s: the speed is the distance travelled over this window (5 samples at 500 Hz)
+    reverse_distance: float = 0.5e-3  # m back from the farthest point reached is a reversal (~1.5 bits of track 2)
+    start_travel: float = 1.0e-3  # m into the encoded region before a pass counts as started (> reverse_distance)
     friction: float = 0.2
     # Hydroelastic modulus of the reader's walls, base and the board (Pa); 0 makes them rigid hydroelastic.
     hydroelastic_modulus: float = 3.0e8
@@ -472,6 +477,12 @@ def validate(s: Scenario) -> None:
     _require(r.head_height < r.depth, "reader.head_height", f"below the top face (reader.depth = {r.depth} m)",
              r.head_height)
     _require(r.speed_min < r.speed_max, "reader.speed_min", f"< reader.speed_max = {r.speed_max}", r.speed_min)
+    _require(r.stop_speed < r.speed_min, "reader.stop_speed", f"< reader.speed_min = {r.speed_min} (stopped and "
+             "too slow stay distinct)", r.stop_speed)
+    _require(r.speed_window >= s.time_step, "reader.speed_window", f">= time_step = {s.time_step} s (one sample)",
+             r.speed_window)
+    _require(r.reverse_distance < r.start_travel, "reader.reverse_distance",
+             f"< reader.start_travel = {r.start_travel} m", r.reverse_distance)
     try:
         check_geometry(s.anchors)
     except AnchorError as e:

@@ -22,6 +22,7 @@ from cardswipe_drake.reader.oracle import CardReaderOracle, ReaderSegment
 from cardswipe_drake.reader.read_model import (INCOMPLETE, LOST_CONTACT, MISSED_SLOT, REVERSED, STOPPED, TOO_FAST, TOO_SLOW,
                                                WRONG_ORIENTATION, ReadModel)
 from cardswipe_drake.reader.stripe import ReaderSpec, ReaderSpecError, StripeSpec
+from cardswipe_drake.scenario import load_scenario
 
 DT = 0.002
 STRIPE = StripeSpec()
@@ -475,3 +476,14 @@ def test_specs_take_their_defaults_from_the_scenario():
     assert stripe.face_y == pytest.approx(0.5e-3) and stripe.region_end_x == pytest.approx(0.05 - 6.9e-3)
     spec = ReaderSpec.from_config(ReaderConfig(head_wall=-1), period=0.001)
     assert spec.head_wall == -1 and spec.period == 0.001
+
+
+def test_the_read_models_thresholds_come_from_the_scenario():
+    """One source of truth: the ReaderSpec the task builds carries the scenario's reader thresholds, so a
+    `--set reader.stop_speed=...` reaches the read model."""
+    scenario = load_scenario(overrides=["reader.stop_speed=0.03", "reader.speed_window=0.012",
+                                        "reader.reverse_distance=0.0004", "reader.start_travel=0.0015"])
+    spec = ReaderSpec.from_config(scenario.reader, period=scenario.time_step)
+    assert (spec.stop_speed, spec.speed_window, spec.reverse_distance, spec.start_travel) == \
+        (0.03, 0.012, 0.0004, 0.0015)
+    assert spec.window_steps == 6  # 12 ms at 2 ms

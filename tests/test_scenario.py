@@ -35,6 +35,9 @@ def test_round_trip_through_yaml(tmp_path):
     ("seed=1.5", ["seed", "int"]),
     ("controller.kp=[1, 2]", ["controller.kp", "7"]),
     ("reader.head_wall=0", ["reader.head_wall", "-1 or +1"]),
+    ("reader.stop_speed=0.5", ["reader.stop_speed", "< reader.speed_min"]),
+    ("reader.start_travel=0.0001", ["reader.reverse_distance", "< reader.start_travel"]),
+    ("reader.speed_window=0.001", ["reader.speed_window", ">= time_step"]),
     ("time_step=0.5", ["time_step"]),
     ("no_equals_sign", ["key=value"]),
 ])

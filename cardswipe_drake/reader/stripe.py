@@ -111,11 +111,11 @@ class ReaderSpec:
     max_stripe_gap: float = _READER.max_stripe_gap
     speed_min: float = _READER.speed_min
     speed_max: float = _READER.speed_max
-    stop_speed: float = 0.02
+    stop_speed: float = _READER.stop_speed
     stop_time: float = _READER.stop_time
-    speed_window: float = 0.01
-    reverse_distance: float = 0.5e-3
-    start_travel: float = 1.0e-3
+    speed_window: float = _READER.speed_window
+    reverse_distance: float = _READER.reverse_distance
+    start_travel: float = _READER.start_travel
     slot_gap: float = _READER.gap
     slot_depth: float = _READER.depth
     slot_length: float = _READER.body_length
@@ -142,11 +142,13 @@ class ReaderSpec:
     @classmethod
     def from_config(cls, config, **overrides) -> "ReaderSpec":
         """From a scenario ReaderConfig (duck-typed: head_wall, head_height, head_window, max_stripe_gap,
-        speed_min, speed_max, stop_time, gap, depth, body_length); `overrides` set any other field."""
+        speed_min, speed_max, stop_speed, stop_time, speed_window, reverse_distance, start_travel, gap, depth,
+        body_length); `overrides` set any other field (e.g. period)."""
         values = dict(head_wall=config.head_wall, head_height=config.head_height, head_window=config.head_window,
                       max_stripe_gap=config.max_stripe_gap, speed_min=config.speed_min, speed_max=config.speed_max,
-                      stop_time=config.stop_time, slot_gap=config.gap, slot_depth=config.depth,
-                      slot_length=config.body_length)
+                      stop_speed=config.stop_speed, stop_time=config.stop_time, speed_window=config.speed_window,
+                      reverse_distance=config.reverse_distance, start_travel=config.start_travel,
+                      slot_gap=config.gap, slot_depth=config.depth, slot_length=config.body_length)
         values.update(overrides)
         return cls(**values)
 
