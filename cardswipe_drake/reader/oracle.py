@@ -18,7 +18,7 @@ from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSys
 
 from cardswipe_drake.reader.read_model import ReaderStatus, ReadModel
 from cardswipe_drake.reader.stripe import ReaderSpec, StripeSpec, _check
-from cardswipe_drake.world.workcell import head_position_in_reader
+from cardswipe_drake.world.workcell import head_position_in_reader, in_slot
 
 _NAN = float("nan")
 
@@ -223,7 +223,7 @@ class CardReaderOracle(LeafSystem):
                     (x0 < -half_length and x1 < -half_length):
                 continue
             for x in xs:
-                if abs(ax + bx * x) <= half_length and abs(ay + by * x) < half_gap and az + bz * x < depth:
+                if in_slot(ax + bx * x, ay + by * x, az + bz * x, half_length, half_gap, depth):
                     return True
         return False
 

@@ -11,6 +11,7 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import LeafSystem
 
 from cardswipe_drake.world.card import CardModel, chain_bend
+from cardswipe_drake.world.workcell import in_slot
 from cardswipe_drake.scenario import Scenario
 
 CONTACT_FORCE_THRESHOLD = 0.5  # N: "first contact" for detection latency (issue 3)
@@ -145,7 +146,7 @@ class DamageMonitor(LeafSystem):
         edge = self._edge_row
         over_reader = np.abs(x) < self._half_length
         y_abs = np.abs(y)
-        inside = bool((over_reader & edge & (y_abs < self._half_gap) & (z < self._depth)).any())
+        inside = bool((edge & in_slot(x, y, z, self._half_length, self._half_gap, self._depth)).any())
         out = bool((over_reader & edge & ((z > self._depth + 1e-3) | (y_abs > self._half_gap + 2e-3))
                     & (z > -1e-3)).any())
         # Depth inside a wall box = the smallest distance to its faces (side toward the gap, top, outside);

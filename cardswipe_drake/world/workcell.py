@@ -48,6 +48,15 @@ def head_position_in_reader(head_wall: int, gap: float, head_height: float) -> n
     return np.array([0.0, head_wall * gap / 2, head_height])
 
 
+def in_slot(x, y, z, half_length: float, half_gap: float, depth: float):
+    """Whether points at reader-frame coordinates (x, y, z) [m] lie in the slot: within `half_length` of its
+    middle along it, closer than `half_gap` to its mid-plane, below the top face (`depth` above the floor). The
+    one "in the slot" test of the package: the reader asks it of the card's bottom edge with the slot's own
+    half-gap, the damage monitor with a card's thickness of slack. Takes floats (the reader's per-sample loop)
+    or numpy arrays (the monitor's all-points pass) alike."""
+    return (abs(x) <= half_length) & (abs(y) < half_gap) & (z < depth)
+
+
 def head_pose_in_reader(config: ReaderConfig) -> RigidTransform:
     """X_RH: on the head wall's surface, y_H pointing into the gap (toward the card): y_H = -head_wall * y_R."""
     # For the wall at -gap/2 the gap lies toward +y_R; keep x_H = x_R, so flip y and z together otherwise.
