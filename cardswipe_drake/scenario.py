@@ -17,8 +17,10 @@ from typing import List, Optional
 
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
 
-from .scenario_fields import FIELD_SPECS, FieldError, check_fields, check_value, describe_keys
+from .scenario_fields import (FIELD_SPECS, FieldError, check_fields, check_value, describe_keys, is_section,
+                              section_field_names)
 
 CARD_THICKNESS_ISO = 0.76e-3
 
@@ -189,13 +191,36 @@ def check_geometry(g: "AnchorsConfig") -> "AnchorsConfig":
 
 
 
-@dc.dataclass
+def default_plant_config() -> MultibodyPlantConfig:
+    """The plant of the paper's setup: a 2 ms step (the WAM's 500 Hz), SAP, hydroelastic contact with point-contact
+    fallback. Fields not set here keep Drake's defaults (MultibodyPlantConfig's own), as the station always had."""
+    return MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap",
+                                contact_model="hydroelastic_with_fallback", sap_near_rigid_threshold=1.0)
+
+
+# What each plant field means here (`cardswipe scenario keys`); Drake's MultibodyPlantConfig documents the rest.
+PLANT_COMMENTS = {
+    "time_step": "s, the WAM's 500 Hz; every 500 Hz system of the station (sensing, loggers, detector) uses it",
+    "use_sampled_output_ports": "the plant's output ports report the last step's sample (Drake's default) or are "
+                                "computed from the current state",
+    "penetration_allowance": "m, sets the stiffness of point contact where no hydroelastic properties are given",
+    "stiction_tolerance": "m/s, TAMSI's regularisation (SAP does not read it)",
+    "contact_model": "hydroelastic_with_fallback (the default), hydroelastic, or point",
+    "discrete_contact_approximation": "sap (the default), similar or lagged",
+    "sap_near_rigid_threshold": "SAP regularises contacts stiffer than this (in units of the step's near-rigid "
+                                "limit; Drake's default 1)",
+    "contact_surface_representation": "polygon (Drake's default) or triangle",
+    "adjacent_bodies_collision_filters": "bodies joined by a joint do not collide (Drake's default)",
+}
+
+# The top-level keys that the `plant:` section replaced; old scenario files and `--set` overrides still use them.
+LEGACY_PLANT_KEYS = ("time_step", "discrete_contact_approximation", "contact_model", "sap_near_rigid_threshold")
+
+
+@dc.dataclass(eq=False)
 class Scenario:
-    time_step: float = 0.002  # s, the WAM's 500 Hz
-    discrete_contact_approximation: str = "sap"
-    contact_model: str = "hydroelastic_with_fallback"
-    # SAP regularises contacts stiffer than this (in units of the step's "near rigid" limit, Drake's default 1).
-    sap_near_rigid_threshold: float = 1.0
+    # Drake's own plant settings, as in Drake's examples/hardware_sim scenarios.
+    plant: MultibodyPlantConfig = dc.field(default_factory=default_plant_config)
     seed: int = 0
     card: CardConfig = dc.field(default_factory=CardConfig)
     reader: ReaderConfig = dc.field(default_factory=ReaderConfig)
@@ -205,6 +230,15 @@ class Scenario:
     detector: DetectorConfig = dc.field(default_factory=DetectorConfig)
     sequencer: SequencerConfig = dc.field(default_factory=SequencerConfig)
     anchors: AnchorsConfig = dc.field(default_factory=AnchorsConfig)
+
+    @property
+    def time_step(self) -> float:
+        """s, the plant's step: the period of every 500 Hz system of the station."""
+        return self.plant.time_step
+
+    def __eq__(self, other) -> bool:
+        # Drake's MultibodyPlantConfig compares by identity: two scenarios are equal when they say the same.
+        return isinstance(other, Scenario) and scenario_to_yaml(self) == scenario_to_yaml(other)
 
 
 # The classes whose source holds the fields' comments (`cardswipe scenario keys`).
@@ -237,6 +271,8 @@ def apply_override(scenario: Scenario, override: str) -> Scenario:
     if not sep or not key.strip():
         raise ScenarioError(f"override {override!r}: expected key=value, e.g. reader.gap=0.0015")
     parts = key.strip().split(".")
+    if parts[0] in LEGACY_PLANT_KEYS:
+        parts = ["plant"] + parts  # an old top-level plant key: it lives in the plant section now
     _check_key_path(parts)
     where = f"--set {override}"
     parsed = _parse_yaml(value, where) if value.strip() else None
@@ -253,13 +289,13 @@ def scenario_to_yaml(scenario: Scenario) -> str:
 
 def scenario_keys() -> List[dict]:
     """Every key of the packaged default scenario: key, type, default, unit, accepted values, comment."""
-    return describe_keys(load_scenario(), _SECTION_CLASSES)
+    return describe_keys(load_scenario(), _SECTION_CLASSES, {MultibodyPlantConfig: PLANT_COMMENTS})
 
 
 def _check_key_path(parts: List[str]) -> None:
     node = Scenario()
     for i, part in enumerate(parts):
-        names = [f.name for f in dc.fields(node)] if dc.is_dataclass(node) else []
+        names = section_field_names(node)
         if part not in names:
             where = ".".join(parts[:i]) or "the scenario"
             raise ScenarioError(f"unknown scenario key {'.'.join(parts[: i + 1])!r}: {where} has {names}")
@@ -315,8 +351,29 @@ def _load_document(path: Path, defaults: Scenario, where: str) -> Scenario:
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario {where}: the top level is {_plain_kind(data)}; expected a mapping of "
                             "scenario keys (e.g. `seed: 1`), or an empty file for no changes")
+    if any(key in data for key in LEGACY_PLANT_KEYS):
+        data = _moved_into_plant(data, where)
+        text = yaml.safe_dump(data)
     _check_tree(data, Scenario(), "", where)
     return _load_yaml(Scenario, data=text, defaults=defaults, where=where)
+
+
+def _moved_into_plant(data: dict, where: str) -> dict:
+    """A scenario mapping with the old top-level plant keys (time_step, ...) moved into its `plant:` section, so
+    that scenario files written before the section existed load unchanged."""
+    data = dict(data)
+    plant = data.get("plant", {})
+    if not isinstance(plant, dict):
+        return data  # _check_tree reports the section given as a value
+    plant = dict(plant)
+    for key in LEGACY_PLANT_KEYS:
+        if key in data:
+            if key in plant:
+                raise ScenarioError(f"scenario {where}: {key} is given twice, at the top level and as plant.{key}; "
+                                    f"give it once, as plant.{key}")
+            plant[key] = _as_drake_reads_it(data.pop(key), getattr(default_plant_config(), key))
+    data["plant"] = plant
+    return data
 
 
 def _is_empty_document(text: str) -> bool:
@@ -328,16 +385,16 @@ def _is_empty_document(text: str) -> bool:
 def _check_tree(data: dict, node, prefix: str, where: str) -> None:
     """The YAML mapping `data` against the dataclass `node`: known keys, a mapping for each section, and each
     leaf of the right kind and in range (scenario_fields.FIELD_SPECS) before Drake sees it."""
-    names = [f.name for f in dc.fields(node)]
+    names = section_field_names(node)
     for key, value in data.items():
         dotted = prefix + str(key)
         if key not in names:
             section = prefix[:-1] or "the scenario"
             raise ScenarioError(f"scenario {where}: unknown key {dotted!r}: {section} has {names}")
         default = getattr(node, key)
-        if dc.is_dataclass(default):
+        if is_section(default):
             if not isinstance(value, dict):
-                keys = [f.name for f in dc.fields(default)]
+                keys = section_field_names(default)
                 raise ScenarioError(
                     f"scenario {where}: {dotted} is a section, not a value (it is {_plain_kind(value)}); set one "
                     f"of its keys {keys}, e.g. --set {dotted}.{keys[0]}=...")

@@ -87,11 +87,17 @@ def _gains(unit: str) -> FieldSpec:
 
 # Every leaf of the Scenario tree, by dotted key. test_scenario checks that the two stay in step.
 FIELD_SPECS = {
-    "time_step": FieldSpec("s", 1e-4, 0.01, expected="0.0001..0.01 s (the WAM runs at 0.002)"),
-    "discrete_contact_approximation": FieldSpec(choices=("sap", "similar", "lagged"),
-                                                expected="one of sap, similar, lagged (tamsi is deprecated)"),
-    "contact_model": FieldSpec(choices=("hydroelastic_with_fallback", "hydroelastic", "point")),
-    "sap_near_rigid_threshold": FieldSpec("", 0.0, 100.0),
+    # Drake's MultibodyPlantConfig, every field (a discrete plant only: the station's systems run at its step).
+    "plant.time_step": FieldSpec("s", 1e-4, 0.01, expected="0.0001..0.01 s (the WAM runs at 0.002)"),
+    "plant.use_sampled_output_ports": FieldSpec(choices=(False, True), expected="true or false"),
+    "plant.penetration_allowance": FieldSpec("m", high=1.0, **_STRICTLY_POSITIVE),
+    "plant.stiction_tolerance": FieldSpec("m/s", high=1.0, **_STRICTLY_POSITIVE),
+    "plant.contact_model": FieldSpec(choices=("hydroelastic_with_fallback", "hydroelastic", "point")),
+    "plant.discrete_contact_approximation": FieldSpec(choices=("sap", "similar", "lagged"),
+                                                      expected="one of sap, similar, lagged (tamsi is deprecated)"),
+    "plant.sap_near_rigid_threshold": FieldSpec("", 0.0, 100.0),
+    "plant.contact_surface_representation": FieldSpec(choices=("polygon", "triangle")),
+    "plant.adjacent_bodies_collision_filters": FieldSpec(choices=(False, True), expected="true or false"),
     # Drake's RandomGenerator takes a 32-bit seed.
     "seed": FieldSpec("", 0, 2 ** 32 - 1, integer=True),
     "card.length": _m(),
@@ -164,12 +170,26 @@ class FieldError(ValueError):
         self.key = key
 
 
-def leaf_fields(node, prefix: str = "") -> Iterator[Tuple[str, dc.Field, object]]:
-    """(dotted key, dataclass field, value) of every leaf of a dataclass tree, in declaration order."""
-    for field in dc.fields(node):
+def is_section(value) -> bool:
+    """A section of the tree: a dataclass, or a Drake struct that declares its fields (MultibodyPlantConfig)."""
+    return dc.is_dataclass(value) or hasattr(type(value), "__fields__")
+
+
+def section_fields(node) -> Sequence:
+    """The fields (each with .name and .type) of a dataclass or of a Drake struct's `__fields__`."""
+    return dc.fields(node) if dc.is_dataclass(node) else type(node).__fields__
+
+
+def section_field_names(node) -> List[str]:
+    return [field.name for field in section_fields(node)] if is_section(node) else []
+
+
+def leaf_fields(node, prefix: str = "") -> Iterator[Tuple[str, object, object]]:
+    """(dotted key, field, value) of every leaf of a tree of sections, in declaration order."""
+    for field in section_fields(node):
         value = getattr(node, field.name)
         key = prefix + field.name
-        if dc.is_dataclass(value):
+        if is_section(value):
             yield from leaf_fields(value, key + ".")
         else:
             yield key, field, value
@@ -248,20 +268,21 @@ def _type_name(annotation) -> str:
     return getattr(annotation, "__name__", str(annotation))
 
 
-def describe_keys(scenario, owner_classes: Sequence[type]) -> List[dict]:
+def describe_keys(scenario, owner_classes: Sequence[type], other_comments: Optional[dict] = None) -> List[dict]:
     """One row per leaf: key, type, default (the value in `scenario`), unit, accepted values and comment.
-    `owner_classes` are the dataclasses whose source holds the comments."""
-    comments = {}
+    `owner_classes` are the dataclasses whose source holds the comments; `other_comments` maps a section type
+    without Python source (a Drake struct) to {field name: comment}."""
+    comments = dict(other_comments or {})
     for cls in owner_classes:
         comments[cls] = source_comments(cls)
     rows = []
 
     def walk(node, prefix):
-        hints = typing.get_type_hints(type(node))
-        for field in dc.fields(node):
+        hints = typing.get_type_hints(type(node)) if dc.is_dataclass(node) else {}
+        for field in section_fields(node):
             value = getattr(node, field.name)
             key = prefix + field.name
-            if dc.is_dataclass(value):
+            if is_section(value):
                 walk(value, key + ".")
                 continue
             spec = FIELD_SPECS[key]

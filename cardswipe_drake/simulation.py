@@ -218,7 +218,7 @@ def summarize(station, context, sim_time: float, wall_time: float) -> Dict:
         wall_time_s=float(wall_time),
         realtime_factor=float(sim_time / wall_time) if wall_time > 0 else float("inf"),
         time_step_s=station.scenario.time_step,
-        contact_model=f"{station.scenario.contact_model} ({station.scenario.discrete_contact_approximation})",
+        contact_model=f"{station.scenario.plant.contact_model} ({station.scenario.plant.discrete_contact_approximation})",
         hydroelastic_contact_steps=int(contact[0]),
         point_contact_steps=int(contact[4]),
         peak_contact_force_n=float(contact[1]),

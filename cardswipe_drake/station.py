@@ -23,7 +23,7 @@ from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.math import RigidTransform
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -86,12 +86,8 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     too; both only publish, so the physics is that of the same station without them."""
     builder = DiagramBuilder()
 
-    # Plant and scene graph: 2 ms (the WAM's 500 Hz), SAP, hydroelastic with point-contact fallback.
-    config = MultibodyPlantConfig(time_step=scenario.time_step,
-                                  discrete_contact_approximation=scenario.discrete_contact_approximation,
-                                  contact_model=scenario.contact_model,
-                                  sap_near_rigid_threshold=scenario.sap_near_rigid_threshold)
-    plant, scene_graph = AddMultibodyPlant(config, builder)
+    # Plant and scene graph: the scenario's plant section (2 ms, the WAM's 500 Hz; SAP; hydroelastic with fallback).
+    plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
 
     # Models.
     parser = Parser(plant)

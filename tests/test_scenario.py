@@ -7,7 +7,7 @@ from cardswipe_drake.scenario import ScenarioError, load_scenario, scenario_to_y
 
 def test_default_scenario_is_the_papers_setup():
     s = load_scenario()
-    assert s.time_step == 0.002 and s.discrete_contact_approximation == "sap"
+    assert s.plant.time_step == 0.002 and s.plant.discrete_contact_approximation == "sap"
     assert s.card.length == pytest.approx(85.60e-3) and s.card.thickness == pytest.approx(0.76e-3)
     assert s.reader.gap > s.card.thickness and s.reader.present
 
