@@ -5,6 +5,7 @@ import importlib.metadata
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -250,14 +251,21 @@ def _run_experiments(args, conditions) -> int:
     if needs_detector:
         # Relative to the run folder when inside it, so the folder can be moved or copied and resumed.
         options["detector_model"] = relative_to_folder(_experiment_detector(args, scenario, out_dir), out_dir)
+    started = time.perf_counter()
     summary = experiments.run_conditions(
         conditions, trials=args.trials, seed=scenario.seed if args.seed is None else args.seed,
         workers=args.workers, out_dir=out_dir, resume=args.resume, runner_factory=TRIAL_RUNNER_FACTORY,
         record_every=args.record_every, progress=not args.json, scenario_yaml=scenario_to_yaml(scenario),
         runner_options=options)
+    wall = time.perf_counter() - started
     errors = sum(row["errors"] for row in summary.values())
+    # Issue 10's figures: the run's wall time against the trials' own times (their sum over the workers).
+    timing = (f"wall time {wall:.1f} s; the trials' times add up to "
+              f"{sum(row['wall_time_s'] for row in summary.values()):.1f} s "
+              f"({sum(row['sim_time_s'] for row in summary.values()):.1f} s simulated; every stored trial)")
     if args.json:
         _print(summary, True)
+        print(timing, file=sys.stderr)
     else:
         print("| condition | success | rate | 95% CI | paper | damaged | bound | errors | wall s |")
         print("|---|---|---|---|---|---|---|---|---|")
@@ -267,6 +275,7 @@ def _run_experiments(args, conditions) -> int:
                   f"[{low:.2f}, {high:.2f}] | {row['paper_success_rate']:.2f} | {row['damaged']} | "
                   f"{row['bound_hits']} | {row['errors']} | {row['wall_time_s']:.0f} |")
         print(f"report: {out_dir / 'report.md'}")
+        print(timing)
     _keep_serving(args, meshcat)
     if errors:
         print(f"cardswipe: {errors} trial(s) raised an error (stored as failed; their reason in "

@@ -29,6 +29,7 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain, Saturation
 
+from .box_detector import for_model as detector_for_model
 from .card import CardModel, X_GripCard, add_card, card_mass
 from .inspection import TrialInspector
 from .monitors import ContactMonitor, DamageMonitor
@@ -75,7 +76,8 @@ class Station:
 def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initial=None,
                   detector=None, detector_signal: Optional[str] = None, with_reader_oracle: bool = True,
                   with_sequencer: bool = False, contact_visualization: bool = True,
-                  with_contact_monitor: bool = True, inspection: bool = True, view: str = "reader") -> Station:
+                  with_contact_monitor: bool = True, inspection: bool = True, view: str = "reader",
+                  detector_in_cpp: bool = True) -> Station:
     """The paper's setup as a Diagram. `detector`: an optional detector.BackgroundModel; when given, a
     ConstraintDetector watches `detector_signal` ("measured" or "residual"; default: the signal the model was
     calibrated on) and stops moves it finds constrained. `with_contact_monitor=False` leaves out the contact
@@ -83,7 +85,10 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     monitor's Python loop over the contact surfaces costs about an eighth of a step (scripts/bench_trial.py).
     With a `meshcat`, the contact forces (ContactVisualizer, `contact_visualization`) and an
     inspection.TrialInspector (`inspection`, framed on the reader from `view`: "reader" or "slot") are drawn
-    too; both only publish, so the physics is that of the same station without them."""
+    too; both only publish, so the physics is that of the same station without them. `detector_in_cpp`: a model
+    whose S is a box of cells runs as box_detector.BoxConstraintDetector (C++, no Python in the 2 ms loop;
+    ports `constrained` and `first_detection_time` only); False keeps the Python ConstraintDetector, whose
+    extra outputs (pca_coordinates, cell, constrained_now) some tests read."""
     builder = DiagramBuilder()
 
     # Plant and scene graph: the scenario's plant section (2 ms, the WAM's 500 Hz; SAP; hydroelastic with fallback).
@@ -126,9 +131,9 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
 
     # The paper's systems.
     if detector is not None:
-        from .detector import ConstraintDetector
         signal = {"measured": torques.measured, "residual": torques.external}[detector_signal or detector.signal]
-        det = builder.AddNamedSystem("constraint_detector", ConstraintDetector(detector, period=scenario.time_step))
+        det = builder.AddNamedSystem("constraint_detector", detector_for_model(detector, period=scenario.time_step,
+                                                                               in_cpp=detector_in_cpp))
         builder.Connect(signal, det.GetInputPort("torque"))
         builder.Connect(det.GetOutputPort("constrained"), moves.GetInputPort("stop"))
         # The latch clears at every new move: the detector watches the move id (move_status[0]).
@@ -170,7 +175,9 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     # Logs at the WAM's 500 Hz (VectorLogSink is C++: almost free).
     logged = [("measured_torque", torques.measured), ("expected_torque", torques.expected),
               ("external_torque_estimate", torques.external), ("wam_state", wam_state),
-              ("desired_state", moves.GetOutputPort("desired_state"))]
+              ("desired_state", moves.GetOutputPort("desired_state")),
+              # [move_id, progress, done, stopped]: where a trial's seconds go (time_budget.py).
+              ("move_status", moves.GetOutputPort("move_status"))]
     if with_contact_monitor:
         logged.append(("contact_stats", contacts.GetOutputPort("contact_stats")))
     systems["loggers"] = {name: LogVectorOutput(port, builder, scenario.time_step) for name, port in logged}

@@ -146,7 +146,8 @@ def free_space_moves_with_probe(scenario):
     pca_coordinates are the torque it sampled): (station, the detector's samples, the 500 Hz logs)."""
     signal = scenario.detector.signal
     probe = BackgroundModel(mean=np.zeros(7), components=np.eye(7), cells=[(0,) * 7], delta=1e-9, signal=signal)
-    station = build_station(mid_air(scenario), detector=probe, detector_signal=signal, with_reader_oracle=False)
+    station = build_station(mid_air(scenario), detector=probe, detector_signal=signal, with_reader_oracle=False,
+                            detector_in_cpp=False)  # the Python detector: its pca_coordinates are read below
     moves = calibration_moves(station, np.random.default_rng(HELD_OUT_SEED), count=3)
     simulator = make_simulator(station, moves[0][0])
     context = simulator.get_mutable_context()
