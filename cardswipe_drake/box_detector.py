@@ -22,7 +22,7 @@ from typing import Optional
 import numpy as np
 from pydrake.symbolic import Expression, Variable, if_then_else, logical_and
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem
+from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem, ZeroOrderHold
 
 from .detector import NUM_JOINTS, BackgroundModel, ConstraintDetector
 
@@ -65,7 +65,7 @@ class BoxConstraintDetector(Diagram):
 
     Input ports: torque (7), move_index (1; connect it: a change clears the latch).
     Output ports: constrained (1, latched), first_detection_time (1; NaN until the detector fires).
-    State: [latched, time of the first constrained sample since the reset, the last move index] (discrete).
+    State: [latched, time of the first constrained sample since the reset, the last move index] (a ZeroOrderHold).
     """
 
     def __init__(self, model: BackgroundModel, period: float = 0.002):
@@ -95,23 +95,33 @@ class BoxConstraintDetector(Diagram):
         sets = if_then_else(logical_and(now > 0.5, (reset + (1.0 - latched)) > 0.5), 1.0, 0.0)
         latched_next = if_then_else(sets > 0.5, 1.0, if_then_else(reset > 0.5, 0.0, latched))
         first_next = if_then_else(sets > 0.5, t, if_then_else(reset > 0.5, 0.0, first))
-        test = SymbolicVectorSystem(time=t, state=[latched, first, last_move], input=tau + [move],
-                                    dynamics=[latched_next, first_next, Expression(move)],
-                                    output=[latched, first], time_period=period)
+        # Drake 1.51's SymbolicVectorSystem refuses CalcTimeDerivatives when it is discrete or has no dynamics,
+        # and a diagram with continuous state (the InverseDynamicsController's integral) calls it on every
+        # subsystem. So the update is a continuous SymbolicVectorSystem with one constant dummy state (zero
+        # derivative) whose output is x[n+1] = f(t, x[n], u[n]), and a ZeroOrderHold holds x (both C++).
+        dummy = Variable("unused_constant")
+        update = SymbolicVectorSystem(time=t, state=[dummy], input=tau + [move, latched, first, last_move],
+                                      dynamics=[Expression(0.0)],
+                                      output=[latched_next, first_next, Expression(move)])
         builder = DiagramBuilder()
-        test = builder.AddNamedSystem("box_test", test)
-        inputs = builder.AddNamedSystem("torque_and_move", Multiplexer([NUM_JOINTS, 1]))
-        builder.Connect(inputs.get_output_port(), test.get_input_port())
-        split = builder.AddNamedSystem("split", Demultiplexer([1, 1]))
-        builder.Connect(test.get_output_port(), split.get_input_port())
+        update = builder.AddNamedSystem("box_test", update)
+        state = builder.AddNamedSystem("latch", ZeroOrderHold(period, 3))
+        inputs = builder.AddNamedSystem("torque_move_and_state", Multiplexer([NUM_JOINTS, 1, 3]))
+        builder.Connect(inputs.get_output_port(), update.get_input_port())
+        builder.Connect(update.get_output_port(), state.get_input_port())
+        builder.Connect(state.get_output_port(), inputs.get_input_port(2))
+        split = builder.AddNamedSystem("split", Demultiplexer([1, 1, 1]))
+        builder.Connect(state.get_output_port(), split.get_input_port())
+        latch_and_time = builder.AddNamedSystem("latch_and_time", Multiplexer([1, 1]))
+        builder.Connect(split.get_output_port(0), latch_and_time.get_input_port(0))
+        builder.Connect(split.get_output_port(1), latch_and_time.get_input_port(1))
         nan_before = builder.AddNamedSystem("nan_before_firing", _NanBeforeFiring())
-        builder.Connect(test.get_output_port(), nan_before.get_input_port())
+        builder.Connect(latch_and_time.get_output_port(), nan_before.get_input_port())
         builder.ExportInput(inputs.get_input_port(0), "torque")
         builder.ExportInput(inputs.get_input_port(1), "move_index")
         builder.ExportOutput(split.get_output_port(0), "constrained")
         builder.ExportOutput(nan_before.get_output_port(), "first_detection_time")
         builder.BuildInto(self)
-        self._test = test
 
     @property
     def model(self) -> BackgroundModel:

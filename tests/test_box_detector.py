@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import (ConstantVectorSource, Demultiplexer, Integrator, LogVectorOutput,
+                                        TrajectorySource)
 from pydrake.trajectories import PiecewisePolynomial
 
 from cardswipe_drake.box_detector import BoxConstraintDetector, for_model, is_box
@@ -35,7 +36,6 @@ def _run_both(model, torques, moves):
     source_trajectory = PiecewisePolynomial.ZeroOrderHold(times, values)
     builder = DiagramBuilder()
     source = builder.AddSystem(TrajectorySource(source_trajectory))
-    from pydrake.systems.primitives import Demultiplexer
     split = builder.AddSystem(Demultiplexer([7, 1]))
     builder.Connect(source.get_output_port(), split.get_input_port())
     python = builder.AddSystem(ConstraintDetector(model, PERIOD))
@@ -46,6 +46,10 @@ def _run_both(model, torques, moves):
         builder.Connect(split.get_output_port(1), detector.GetInputPort("move_index"))
         logs.append(LogVectorOutput(detector.GetOutputPort("constrained"), builder, PERIOD))
         logs.append(LogVectorOutput(detector.GetOutputPort("first_detection_time"), builder, PERIOD))
+    # Continuous state beside it, as the station's InverseDynamicsController has: then Drake evaluates every
+    # subsystem's time derivatives each step.
+    integrator = builder.AddSystem(Integrator(1))
+    builder.Connect(builder.AddSystem(ConstantVectorSource([1.0])).get_output_port(), integrator.get_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.AdvanceTo(PERIOD * n)
