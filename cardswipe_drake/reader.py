@@ -633,14 +633,20 @@ class CardReaderOracle(LeafSystem):
         return context.get_abstract_state(self._model_index).get_value()
 
     def _UpdateModel(self, context: Context, state: State) -> EventStatus:
-        rows = self._body_rows_if_near(self._poses_port.Eval(context))
-        in_slot = rows is not None and self._card_in_slot(rows)
-        # Out of the slot the model only notes that the head is not covered: the head geometry is not needed.
-        u, gap, offset, facing, x_up = self._observe_stripe(rows) if in_slot else _NO_OBSERVATION
+        u, gap, offset, facing, in_slot, x_up = self.ModelInputs(self._poses_port.Eval(context))
         # `state` holds Drake's own copy of the model, so stepping it in place leaves `context` untouched.
         model = state.get_mutable_abstract_state(self._model_index).get_mutable_value()
         model.step(context.get_time(), u, gap, offset, facing, in_slot, x_up)
         return EventStatus.Succeeded()
+
+    def ModelInputs(self, body_poses) -> Tuple[float, float, float, bool, bool, float]:
+        """(u, stripe_gap, track_offset, facing, in_slot, x_up): what one periodic update feeds ReadModel.step
+        for these body poses (reader_batch.BatchedReaderOracle feeds the same, sample by sample)."""
+        rows = self._body_rows_if_near(body_poses)
+        in_slot = rows is not None and self._card_in_slot(rows)
+        # Out of the slot the model only notes that the head is not covered: the head geometry is not needed.
+        u, gap, offset, facing, x_up = self._observe_stripe(rows) if in_slot else _NO_OBSERVATION
+        return u, gap, offset, facing, in_slot, x_up
 
     def _body_rows(self, poses) -> dict:
         """{body index: its pose X_WB as three float rows [R | p]} for the bodies the oracle looks at."""

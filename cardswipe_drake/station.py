@@ -34,10 +34,12 @@ from .card import CardModel, X_GripCard, add_card, card_mass
 from .inspection import TrialInspector
 from .monitors import ContactMonitor, DamageMonitor
 from .motion import JointMoveSource
-from .reader import StripeSpec
+from .reader import CardReaderOracle, ReaderSpec, StripeSpec
+from .reader_batch import add_batched_reader_oracle
 from .robot import WAM_HOME, add_wam_and_hand
 from .scenario import Scenario
 from .sensing import add_torque_sensing
+from .sequencer import SEQUENCER_PERIOD
 from .workcell import Workcell, add_workcell
 
 
@@ -77,7 +79,7 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
                   detector=None, detector_signal: Optional[str] = None, with_reader_oracle: bool = True,
                   with_sequencer: bool = False, contact_visualization: bool = True,
                   with_contact_monitor: bool = True, inspection: bool = True, view: str = "reader",
-                  detector_in_cpp: bool = True) -> Station:
+                  detector_in_cpp: bool = True, batched_reader: Optional[bool] = None) -> Station:
     """The paper's setup as a Diagram. `detector`: an optional detector.BackgroundModel; when given, a
     ConstraintDetector watches `detector_signal` ("measured" or "residual"; default: the signal the model was
     calibrated on) and stops moves it finds constrained. `with_contact_monitor=False` leaves out the contact
@@ -88,7 +90,10 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     too; both only publish, so the physics is that of the same station without them. `detector_in_cpp`: a model
     whose S is a box of cells runs as box_detector.BoxConstraintDetector (C++, no Python in the 2 ms loop;
     ports `constrained` and `first_detection_time` only); False keeps the Python ConstraintDetector, whose
-    extra outputs (pca_coordinates, cell, constrained_now) some tests read."""
+    extra outputs (pca_coordinates, cell, constrained_now) some tests read. `batched_reader` (default: with the
+    sequencer, which reads the reader's verdict every 20 ms): the reader runs as reader_batch's
+    BatchedReaderOracle, the same ReadModel and observations stepped once per sequencer period off the 2 ms
+    loop; False keeps the 500 Hz CardReaderOracle."""
     builder = DiagramBuilder()
 
     # Plant and scene graph: the scenario's plant section (2 ms, the WAM's 500 Hz; SAP; hydroelastic with fallback).
@@ -142,11 +147,15 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         builder.Connect(move_id.get_output_port(), det.GetInputPort("move_index"))
         systems["detector"] = det
     if with_reader_oracle:
-        from .reader import CardReaderOracle, ReaderSpec, StripeSpec
-        oracle = builder.AddNamedSystem("card_reader", CardReaderOracle(
-            StripeSpec(message=scenario.card.track_data), ReaderSpec.from_config(scenario.reader),
-            workcell.X_WR, card.segments))
-        builder.Connect(plant.get_body_poses_output_port(), oracle.GetInputPort("body_poses"))
+        stripe, reader_spec = StripeSpec(message=scenario.card.track_data), ReaderSpec.from_config(scenario.reader)
+        if with_sequencer if batched_reader is None else batched_reader:
+            oracle = add_batched_reader_oracle(builder, plant, stripe, reader_spec, workcell.X_WR, card.segments,
+                                               batch=int(round(SEQUENCER_PERIOD / scenario.time_step)),
+                                               poses_lag_one_step=scenario.plant.use_sampled_output_ports)
+        else:
+            oracle = builder.AddNamedSystem("card_reader", CardReaderOracle(stripe, reader_spec, workcell.X_WR,
+                                                                            card.segments))
+            builder.Connect(plant.get_body_poses_output_port(), oracle.GetInputPort("body_poses"))
         systems["reader"] = oracle
     if with_contact_monitor:
         contacts = builder.AddNamedSystem("contact_monitor", ContactMonitor(scenario.time_step))
