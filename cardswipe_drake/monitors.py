@@ -107,20 +107,24 @@ class DamageMonitor(LeafSystem):
         self._half_length = r.body_length / 2 - 2e-3
 
     def _UpdateDamage(self, context, discrete_state):
-        q = self._card_state.Eval(context)
+        discrete_state.get_mutable_vector(self._damage).set_value(self.NextDamage(
+            context.get_discrete_state(self._damage).get_value(), self._card_state.Eval(context),
+            self._poses.Eval(context)))
+
+    def NextDamage(self, previous, q, poses) -> np.ndarray:
+        """The damage vector after one sample: `previous` (7), the card instance's state (or positions) `q`,
+        the plant's body poses (monitors_batch.BatchedDamageMonitor feeds the same, sample by sample)."""
         height = chain_bend([q[i] for i in self._height_idx])
         length = chain_bend([s * q[i] for s, i in zip(self._length_sign, self._length_idx)])
-        damaged, max_h, max_l, left_gap, was_in, wall_pen, floor_pen = \
-            context.get_discrete_state(self._damage).get_value()
-        inside, out, wall, floor = self._edge_inside_and_out(self._poses.Eval(context))
+        damaged, max_h, max_l, left_gap, was_in, wall_pen, floor_pen = previous
+        inside, out, wall, floor = self._edge_inside_and_out(poses)
         wall_pen, floor_pen = max(wall_pen, wall), max(floor_pen, floor)
         was_in = max(was_in, float(inside))
         # A straight card lifted out on purpose (a backtrack) is not "forced out": Fig. 7's card is bent.
         left_gap = max(left_gap, float(was_in and out and height > self._forced_out_bend))
         max_h, max_l = max(max_h, np.degrees(height)), max(max_l, np.degrees(length))
         damaged = max(damaged, float(left_gap or max(height, length) > self._max_bend))
-        discrete_state.get_mutable_vector(self._damage).set_value(
-            np.array([damaged, max_h, max_l, left_gap, was_in, wall_pen, floor_pen]))
+        return np.array([damaged, max_h, max_l, left_gap, was_in, wall_pen, floor_pen])
 
     def _edge_inside_and_out(self, poses):
         """(edge inside the slot, edge forced out, wall penetration [m], floor penetration [m]), for all

@@ -136,31 +136,35 @@ class BatchedReaderOracle(LeafSystem):
         output.set_value(self._model(context).status())
 
 
-def add_batched_reader_oracle(builder: DiagramBuilder, plant, stripe: StripeSpec, reader: ReaderSpec, X_WR,
-                              segments, batch: int, poses_lag_one_step: bool,
-                              name: str = "card_reader") -> BatchedReaderOracle:
-    """The batched oracle and its C++ sample buffer, wired to `plant` (finalized) in `builder`.
-    `poses_lag_one_step`: the plant's config has use_sampled_output_ports (see the module docstring)."""
-    period = reader.period
+def add_sample_window(builder: DiagramBuilder, plant, period: float, rows: int, name: str = "sample_window"):
+    """The C++ buffer: an output port of rows * (2 + nq), [t, valid, q] of the last `rows` samples before now
+    (every `period` s), newest first. Tap j is a chain of j ZeroOrderHolds: the sample j periods ago."""
     nq, nv = plant.num_positions(), plant.num_velocities()
     clock = builder.AddNamedSystem(f"{name}_clock", TrajectorySource(PiecewisePolynomial.FirstOrderHold(
         [0.0, _CLOCK_HORIZON], np.array([[0.0, _CLOCK_HORIZON], [1.0, 1.0]]))))  # [t, valid]
     positions = builder.AddNamedSystem(f"{name}_positions", MatrixGain(np.hstack([np.eye(nq), np.zeros((nq, nv))])))
     builder.Connect(plant.get_state_output_port(), positions.get_input_port())
-    now = builder.AddNamedSystem(f"{name}_sample", Multiplexer([_HEADER, nq]))
+    now = builder.AddNamedSystem(f"{name}_now", Multiplexer([_HEADER, nq]))
     builder.Connect(clock.get_output_port(), now.get_input_port(0))
     builder.Connect(positions.get_output_port(), now.get_input_port(1))
-    # taps[j - 1]: the sample j periods ago (a ZeroOrderHold holds the sample of the previous event).
     taps, previous = [], now.get_output_port()
-    for j in range(1, batch + 2):
-        hold = builder.AddNamedSystem(f"{name}_sample_{j}_ago", ZeroOrderHold(period, _HEADER + nq))
+    for j in range(1, rows + 1):
+        hold = builder.AddNamedSystem(f"{name}_{j}_ago", ZeroOrderHold(period, _HEADER + nq))
         builder.Connect(previous, hold.get_input_port())
         previous = hold.get_output_port()
         taps.append(previous)
-    window = builder.AddNamedSystem(f"{name}_window", Multiplexer([_HEADER + nq] * (batch + 1)))
+    window = builder.AddNamedSystem(name, Multiplexer([_HEADER + nq] * rows))
     for i, tap in enumerate(taps):  # newest first
         builder.Connect(tap, window.get_input_port(i))
+    return window.get_output_port()
+
+
+def add_batched_reader_oracle(builder: DiagramBuilder, plant, stripe: StripeSpec, reader: ReaderSpec, X_WR,
+                              segments, window, batch: int, poses_lag_one_step: bool,
+                              name: str = "card_reader") -> BatchedReaderOracle:
+    """The batched oracle, reading `window` (add_sample_window's, batch + 1 rows), for `plant` in `builder`.
+    `poses_lag_one_step`: the plant's config has use_sampled_output_ports (see the module docstring)."""
     oracle = builder.AddNamedSystem(name, BatchedReaderOracle(
-        CardReaderOracle(stripe, reader, X_WR, segments), plant, batch, period, poses_lag_one_step))
-    builder.Connect(window.get_output_port(), oracle.GetInputPort("samples"))
+        CardReaderOracle(stripe, reader, X_WR, segments), plant, batch, reader.period, poses_lag_one_step))
+    builder.Connect(window, oracle.GetInputPort("samples"))
     return oracle

@@ -35,7 +35,8 @@ from .inspection import TrialInspector
 from .monitors import ContactMonitor, DamageMonitor
 from .motion import JointMoveSource
 from .reader import CardReaderOracle, ReaderSpec, StripeSpec
-from .reader_batch import add_batched_reader_oracle
+from .monitors_batch import BatchedDamageMonitor
+from .reader_batch import add_batched_reader_oracle, add_sample_window
 from .robot import WAM_HOME, add_wam_and_hand
 from .scenario import Scenario
 from .sensing import add_torque_sensing
@@ -92,8 +93,9 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     ports `constrained` and `first_detection_time` only); False keeps the Python ConstraintDetector, whose
     extra outputs (pca_coordinates, cell, constrained_now) some tests read. `batched_reader` (default: with the
     sequencer, which reads the reader's verdict every 20 ms): the reader runs as reader_batch's
-    BatchedReaderOracle, the same ReadModel and observations stepped once per sequencer period off the 2 ms
-    loop; False keeps the 500 Hz CardReaderOracle."""
+    BatchedReaderOracle and the damage check monitors_batch's BatchedDamageMonitor: the same models on the same
+    samples, stepped off the 2 ms loop when read and committed once per sequencer period; False keeps the
+    500 Hz CardReaderOracle and the 100 Hz DamageMonitor."""
     builder = DiagramBuilder()
 
     # Plant and scene graph: the scenario's plant section (2 ms, the WAM's 500 Hz; SAP; hydroelastic with fallback).
@@ -146,12 +148,17 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         builder.Connect(moves.GetOutputPort("move_status"), move_id.get_input_port())
         builder.Connect(move_id.get_output_port(), det.GetInputPort("move_index"))
         systems["detector"] = det
+    # Off the 2 ms loop (reader_batch, monitors_batch): C++ holds keep the last samples of the plant's positions;
+    # the reader and the damage monitor step through them when read, and commit once per sequencer period.
+    batched = with_sequencer if batched_reader is None else batched_reader
+    batch = int(round(SEQUENCER_PERIOD / scenario.time_step))
+    lagged_poses = scenario.plant.use_sampled_output_ports
+    window = add_sample_window(builder, plant, scenario.time_step, batch + 1) if batched else None
     if with_reader_oracle:
         stripe, reader_spec = StripeSpec(message=scenario.card.track_data), ReaderSpec.from_config(scenario.reader)
-        if with_sequencer if batched_reader is None else batched_reader:
+        if batched:
             oracle = add_batched_reader_oracle(builder, plant, stripe, reader_spec, workcell.X_WR, card.segments,
-                                               batch=int(round(SEQUENCER_PERIOD / scenario.time_step)),
-                                               poses_lag_one_step=scenario.plant.use_sampled_output_ports)
+                                               window, batch=batch, poses_lag_one_step=lagged_poses)
         else:
             oracle = builder.AddNamedSystem("card_reader", CardReaderOracle(stripe, reader_spec, workcell.X_WR,
                                                                             card.segments))
@@ -161,10 +168,15 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         contacts = builder.AddNamedSystem("contact_monitor", ContactMonitor(scenario.time_step))
         builder.Connect(plant.get_contact_results_output_port(), contacts.GetInputPort("contact_results"))
         systems["contact_monitor"] = contacts
-    damage = builder.AddNamedSystem("damage_monitor", DamageMonitor(card, scenario, workcell.X_WR, plant,
-                                                                    DAMAGE_PERIOD))
-    builder.Connect(plant.get_state_output_port(card.instance), damage.GetInputPort("card_state"))
-    builder.Connect(plant.get_body_poses_output_port(), damage.GetInputPort("body_poses"))
+    check = DamageMonitor(card, scenario, workcell.X_WR, plant, DAMAGE_PERIOD)
+    if batched:
+        damage = builder.AddNamedSystem("damage_monitor", BatchedDamageMonitor(
+            check, plant, card.instance, batch + 1, scenario.time_step, DAMAGE_PERIOD, SEQUENCER_PERIOD, lagged_poses))
+        builder.Connect(window, damage.GetInputPort("samples"))
+    else:
+        damage = builder.AddNamedSystem("damage_monitor", check)
+        builder.Connect(plant.get_state_output_port(card.instance), damage.GetInputPort("card_state"))
+        builder.Connect(plant.get_body_poses_output_port(), damage.GetInputPort("body_poses"))
     systems["damage_monitor"] = damage
     if with_sequencer:
         from .sequencer import KnnSequencer
