@@ -603,8 +603,8 @@ def load_reader_module(path: Optional[Path]):
 
 
 def station_bench(scenario: Scenario, background: BackgroundModel) -> BenchDiagram:
-    """The real build_station as trials.PhysicsTrialRunner builds it (the detector on, in C++ when its S is a box;
-    no contact monitor; the reader and the damage check batched off the 2 ms loop), but without the 50 Hz
+    """The real build_station as trials.PhysicsTrialRunner builds it (the detector on; no contact monitor; the
+    reader and the damage check batched off the 2 ms loop), but without the 50 Hz
     sequencer (it needs a planner), wrapped so that timed_run starts it like make_simulator."""
     station = build_station(scenario, detector=background, with_contact_monitor=False, batched_reader=True)
     bench = BenchDiagram(station.diagram, station.plant, station.card, station.workcell, station.wam, scenario,

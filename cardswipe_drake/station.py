@@ -80,7 +80,7 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
                   detector=None, detector_signal: Optional[str] = None, with_reader_oracle: bool = True,
                   with_sequencer: bool = False, contact_visualization: bool = True,
                   with_contact_monitor: bool = True, inspection: bool = True, view: str = "reader",
-                  detector_in_cpp: bool = True, batched_reader: Optional[bool] = None) -> Station:
+                  detector_in_cpp: bool = False, batched_reader: Optional[bool] = None) -> Station:
     """The paper's setup as a Diagram. `detector`: an optional detector.BackgroundModel; when given, a
     ConstraintDetector watches `detector_signal` ("measured" or "residual"; default: the signal the model was
     calibrated on) and stops moves it finds constrained. `with_contact_monitor=False` leaves out the contact
@@ -89,9 +89,10 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     With a `meshcat`, the contact forces (ContactVisualizer, `contact_visualization`) and an
     inspection.TrialInspector (`inspection`, framed on the reader from `view`: "reader" or "slot") are drawn
     too; both only publish, so the physics is that of the same station without them. `detector_in_cpp`: a model
-    whose S is a box of cells runs as box_detector.BoxConstraintDetector (C++, no Python in the 2 ms loop;
-    ports `constrained` and `first_detection_time` only); False keeps the Python ConstraintDetector, whose
-    extra outputs (pca_coordinates, cell, constrained_now) some tests read. `batched_reader` (default: with the
+    whose S is a box of cells runs as box_detector.BoxConstraintDetector (C++ symbolic evaluation; ports
+    `constrained` and `first_detection_time` only). Off by default: measured, it costs what the Python
+    ConstraintDetector costs (scripts/bench_sim.py, README Performance), whose extra outputs (pca_coordinates,
+    cell, constrained_now) some tests read. `batched_reader` (default: with the
     sequencer, which reads the reader's verdict every 20 ms): the reader runs as reader_batch's
     BatchedReaderOracle and the damage check monitors_batch's BatchedDamageMonitor: the same models on the same
     samples, stepped off the 2 ms loop when read and committed once per sequencer period; False keeps the
