@@ -12,7 +12,7 @@ tests/test_reader_batch.py checks the damage vector every 10 ms against DamageMo
 import math
 
 import numpy as np
-from pydrake.common.value import AbstractValue
+from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem, State
 
 from .monitors import DamageMonitor
@@ -29,7 +29,8 @@ class BatchedDamageMonitor(LeafSystem):
         self._plant = plant
         self._card = card_instance
         self._scratch = plant.CreateDefaultContext()
-        self._poses_port = plant.get_body_poses_output_port()
+        # Only the bodies the check looks at (the plant's pose port would convert every body's pose).
+        self._bodies = {b: plant.get_body(BodyIndex(b)) for b, _ in geometry._edge_points}
         self._nq = plant.num_positions()
         self._rows = rows
         self._lag = 1 if poses_lag_one_step else 0
@@ -55,7 +56,8 @@ class BatchedDamageMonitor(LeafSystem):
             q_poses = older[_HEADER:] if older[1] > 0.5 else row[_HEADER:]  # the first sample has no predecessor
             self._plant.SetPositions(self._scratch, q_poses)
             q_card = self._plant.GetPositionsFromArray(self._card, row[_HEADER:])
-            damage = self._geometry.NextDamage(damage, q_card, self._poses_port.Eval(self._scratch))
+            poses = {b: self._plant.EvalBodyPoseInWorld(self._scratch, body) for b, body in self._bodies.items()}
+            damage = self._geometry.NextDamage(damage, q_card, poses)
             last = t
         return damage, last
 

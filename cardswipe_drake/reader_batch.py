@@ -5,8 +5,8 @@ abstract state and the plant's body-pose output. Its verdict is read only by the
 `add_batched_reader_oracle` lets C++ systems keep the last samples of [t, valid, q] (a chain of ZeroOrderHolds
 on a clock, a "valid" flag and the plant's positions: tap j holds the sample j periods ago; the holds start
 invalid), and the Python oracle computes, on demand, the ReadModel stepped through the samples newer than its
-state (each sample's body poses on a scratch plant context: the same q, kinematics and times as the 500 Hz
-oracle). Its outputs are that model; its update, once per batch at the sequencer's ticks, commits it (Drake's
+state (each sample's poses of the bodies it needs, on a scratch plant context: the same q, kinematics and
+times as the 500 Hz oracle). Its outputs are that model; its update, once per batch at the sequencer's ticks, commits it (Drake's
 cache hands it the value the sequencer's read computed). So whatever time its outputs are read at, they show
 every sample before that time, as the 500 Hz oracle's do (tests/test_reader_batch.py checks them every 10 ms
 and at the end).
@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, EventStatus, LeafSystem, State
 from pydrake.systems.primitives import MatrixGain, Multiplexer, TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
@@ -60,7 +61,8 @@ class BatchedReaderOracle(LeafSystem):
         self._geometry = geometry
         self._plant = plant
         self._scratch = plant.CreateDefaultContext()
-        self._poses_port = plant.get_body_poses_output_port()
+        # Only the bodies the oracle looks at (the plant's pose port would convert every body's pose).
+        self._bodies = {b: plant.get_body(BodyIndex(b)) for b in geometry._bodies}
         self._batch = batch
         self._rows = batch + 1  # one more than the batch: the positions of the oldest sample's predecessor
         self._lag = 1 if poses_lag_one_step else 0
@@ -92,7 +94,8 @@ class BatchedReaderOracle(LeafSystem):
             older = samples[j + self._lag]
             q = older[_HEADER:] if older[1] > 0.5 else row[_HEADER:]  # the first sample has no predecessor
             self._plant.SetPositions(self._scratch, q)
-            u, gap, offset, facing, in_slot, x_up = self._geometry.ModelInputs(self._poses_port.Eval(self._scratch))
+            poses = {b: self._plant.EvalBodyPoseInWorld(self._scratch, body) for b, body in self._bodies.items()}
+            u, gap, offset, facing, in_slot, x_up = self._geometry.ModelInputs(poses)
             model.step(t, u, gap, offset, facing, in_slot, x_up)
         output.set_value(model)
 
