@@ -17,7 +17,6 @@ would flag it; a simulation with non-finite torque has diverged, which run_seque
 """
 
 import math
-from typing import Optional
 
 import numpy as np
 from pydrake.symbolic import Expression, Variable, if_then_else, logical_and

@@ -4,7 +4,6 @@ The card is clamped by welding its top to the world, gravity is off, and a small
 the simulated tip deflection must be within 15% of F L^3 / (3 E I) in both bending directions.
 """
 
-import numpy as np
 import pytest
 
 from cardswipe_drake.beam_theory import cantilever_deflection as _cantilever_deflection, expected_deflection
