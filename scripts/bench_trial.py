@@ -75,14 +75,20 @@ def main(argv=None) -> int:
     with contextlib.ExitStack() as stack:
         try:
             trees = {revision_name(rev): stack.enter_context(revision_worktree(rev)) for rev in args.against}
-            for _ in range(args.rounds):
+            for round_index in range(args.rounds):
+                # Every other round runs this revision first, so that a trend in the machine's load evens out.
+                if round_index % 2 == 1:
+                    rounds.append(run_trials(variants, args.conditions, args.trials, detector,
+                                             progress=not args.json))
                 for name, tree in trees.items():
                     out = run_script_json(tree, "bench_trial.py", [
                         "--conditions", *args.conditions, "--trials", str(args.trials), "--detector", detector,
                         "--no-contact-monitor-variant"], name)
                     row = next(r for r in out["variants"] if r["variant"] == "default")
                     theirs.setdefault(name, []).append(row)
-                rounds.append(run_trials(variants, args.conditions, args.trials, detector, progress=not args.json))
+                if round_index % 2 == 0:
+                    rounds.append(run_trials(variants, args.conditions, args.trials, detector,
+                                             progress=not args.json))
         except AgainstError as error:
             p.exit(2, f"bench_trial: {error}\n")
     totals = _summed(rounds)
@@ -91,8 +97,10 @@ def main(argv=None) -> int:
     against = []
     for name, rows in theirs.items():
         cpu = sum(r["cpu_s"] for r in rows)
-        against.append(dict(revision=name, cpu_s=round(cpu, 2), sim_s=round(sum(r["sim_s"] for r in rows), 2),
+        sim = sum(r["sim_s"] for r in rows)
+        against.append(dict(revision=name, cpu_s=round(cpu, 2), sim_s=round(sim, 2),
                             cpu_ratio=round(default["cpu_s"] / cpu, 3),
+                            cpu_per_sim_s_ratio=round((default["cpu_s"] / default["sim_s"]) / (cpu / sim), 3),
                             reproduction_estimate_s=None if estimate is None else
                             round(estimate["wall_s"] * cpu / default["cpu_s"], 1)))
     budget = default["budget"]
@@ -116,7 +124,8 @@ def main(argv=None) -> int:
         print(f"  {bucket:28s} {row['s']:8.2f} s  {100 * row['share']:5.1f}%")
     for a in against:
         print(f"\nagainst {a['revision']} (its own scripts/bench_trial.py, same trials, same run): CPU {a['cpu_s']} s "
-              f"there, this revision / it = {a['cpu_ratio']}")
+              f"for {a['sim_s']} s simulated there; this revision / it: CPU {a['cpu_ratio']}, CPU per simulated "
+              f"second {a['cpu_per_sim_s_ratio']}")
     if estimate is not None:
         print(f"\nreproduction estimate (--trials {estimate['trials']} --workers {estimate['workers']}, each condition "
               f"= {estimate['trials']} x its mean CPU per trial here, longest first on {estimate['workers']} free "
