@@ -42,29 +42,34 @@ class BatchedDamageMonitor(LeafSystem):
         self._damage_port = self.DeclareVectorOutputPort("damage", 7, self._CalcDamage)
         self.DeclarePeriodicUnrestrictedUpdateEvent(commit_period, 0.0, self._Commit)
 
-    def _stepped(self, context: Context):
+    def _pending(self, context: Context):
+        """(the committed damage vector, the window's rows, the indices of the damage samples not yet in it,
+        oldest first)."""
         committed = context.get_discrete_state(self._committed).get_value()
-        damage, last = committed[:7].copy(), committed[7]
         samples = self._samples.Eval(context).reshape(self._rows, _HEADER + self._nq)
-        now = context.get_time()
-        for j in range(self._rows - 1 - self._lag, -1, -1):  # oldest first
+        now, last = context.get_time(), committed[7]
+        pending = [j for j in range(self._rows - 1 - self._lag, -1, -1)
+                   if samples[j][1] > 0.5 and last < samples[j][0] < now
+                   and int(round(samples[j][0] / self._sample_period)) % self._every == 0]
+        return committed, samples, pending
+
+    def _CalcDamage(self, context: Context, output: BasicVector) -> None:
+        committed, samples, pending = self._pending(context)
+        damage = committed[:7].copy()
+        for j in pending:
             row = samples[j]
-            t = float(row[0])
-            if row[1] < 0.5 or t <= last or t >= now or int(round(t / self._sample_period)) % self._every:
-                continue
             older = samples[j + self._lag]
             q_poses = older[_HEADER:] if older[1] > 0.5 else row[_HEADER:]  # the first sample has no predecessor
             self._plant.SetPositions(self._scratch, q_poses)
             q_card = self._plant.GetPositionsFromArray(self._card, row[_HEADER:])
             poses = {b: self._plant.EvalBodyPoseInWorld(self._scratch, body) for b, body in self._bodies.items()}
             damage = self._geometry.NextDamage(damage, q_card, poses)
-            last = t
-        return damage, last
-
-    def _CalcDamage(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._stepped(context)[0])
+        output.SetFromVector(damage)
 
     def _Commit(self, context: Context, state: State) -> EventStatus:
-        damage, last = self._stepped(context)
-        state.get_mutable_discrete_state(self._committed).SetFromVector(np.concatenate([damage, [last]]))
+        # The output port's cached value: the sequencer's read at this tick has usually computed it already.
+        committed, samples, pending = self._pending(context)
+        last = float(samples[pending[-1]][0]) if pending else committed[7]
+        state.get_mutable_discrete_state(self._committed).SetFromVector(
+            np.concatenate([self._damage_port.Eval(context), [last]]))
         return EventStatus.Succeeded()

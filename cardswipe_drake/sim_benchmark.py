@@ -7,8 +7,8 @@ Three cases, on one trajectory (the default slot-swipe, planned once with simula
   slot_python  `slot` plus what the station adds: torque sensing and 500 Hz loggers (C++), the JointMoveSource
                instead of the TrajectorySource, the contact and damage monitors, the CardReaderOracle and the
                ConstraintDetector with a BackgroundModel fitted on `free`'s torque (all Python).
-  station      the real build_station as the experiments build it (detector on, no contact monitor, reader and
-               damage check batched), without the 50 Hz sequencer, which needs a planner.
+  station      the real build_station as the experiments build it (detector on, no contact monitor), without
+               the 50 Hz sequencer, which needs a planner; also with its opt-in batched observers and C++ detector.
 (`slot_cpp_extras` is `slot` with the sensing and the loggers only, to separate C++ from Python cost.)
 
 Each case runs `repeats` times on a fresh Simulator (explicit Euler at the plant's step, as
@@ -602,11 +602,11 @@ def load_reader_module(path: Optional[Path]):
     return module
 
 
-def station_bench(scenario: Scenario, background: BackgroundModel) -> BenchDiagram:
-    """The real build_station as trials.PhysicsTrialRunner builds it (the detector on; no contact monitor; the
-    reader and the damage check batched off the 2 ms loop), but without the 50 Hz
-    sequencer (it needs a planner), wrapped so that timed_run starts it like make_simulator."""
-    station = build_station(scenario, detector=background, with_contact_monitor=False, batched_reader=True)
+def station_bench(scenario: Scenario, background: BackgroundModel, **options) -> BenchDiagram:
+    """The real build_station as trials.PhysicsTrialRunner builds it (the detector on, no contact monitor; with
+    `options`, e.g. batched_reader=True), but without the 50 Hz sequencer (it needs a planner), wrapped so that
+    timed_run starts it like make_simulator."""
+    station = build_station(scenario, detector=background, with_contact_monitor=False, **options)
     bench = BenchDiagram(station.diagram, station.plant, station.card, station.workcell, station.wam, scenario,
                          DEFAULT, station.control_plant, move_source=station.systems["move_source"])
     bench.oracle, bench.detector = station.systems.get("reader"), station.systems.get("detector")
@@ -634,6 +634,8 @@ def run_cases(scenario, plan, background, repeats, breakdown: bool = False, read
     builds = case_builds(background, breakdown, reader_before)
     benches = {name: build_bench_diagram(scenario, plan, **kwargs) for name, kwargs in builds.items()}
     benches["station"] = station_bench(scenario, background)
+    benches["station, batched observers"] = station_bench(scenario, background, batched_reader=True)
+    benches["station, C++ detector"] = station_bench(scenario, background, detector_in_cpp=True)
     cases = measure_interleaved(benches, plan, repeats)
     for name in ("slot_python", "station"):
         bench = benches[name]

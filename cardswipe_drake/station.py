@@ -80,7 +80,7 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
                   detector=None, detector_signal: Optional[str] = None, with_reader_oracle: bool = True,
                   with_sequencer: bool = False, contact_visualization: bool = True,
                   with_contact_monitor: bool = True, inspection: bool = True, view: str = "reader",
-                  detector_in_cpp: bool = False, batched_reader: Optional[bool] = None) -> Station:
+                  detector_in_cpp: bool = False, batched_reader: bool = False) -> Station:
     """The paper's setup as a Diagram. `detector`: an optional detector.BackgroundModel; when given, a
     ConstraintDetector watches `detector_signal` ("measured" or "residual"; default: the signal the model was
     calibrated on) and stops moves it finds constrained. `with_contact_monitor=False` leaves out the contact
@@ -92,11 +92,11 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     whose S is a box of cells runs as box_detector.BoxConstraintDetector (C++ symbolic evaluation; ports
     `constrained` and `first_detection_time` only). Off by default: measured, it costs what the Python
     ConstraintDetector costs (scripts/bench_sim.py, README Performance), whose extra outputs (pca_coordinates,
-    cell, constrained_now) some tests read. `batched_reader` (default: with the
-    sequencer, which reads the reader's verdict every 20 ms): the reader runs as reader_batch's
-    BatchedReaderOracle and the damage check monitors_batch's BatchedDamageMonitor: the same models on the same
-    samples, stepped off the 2 ms loop when read and committed once per sequencer period; False keeps the
-    500 Hz CardReaderOracle and the 100 Hz DamageMonitor."""
+    cell, constrained_now) some tests read. `batched_reader` (opt-in; for a station with the sequencer, which
+    reads the verdicts every 20 ms): the reader runs as reader_batch's BatchedReaderOracle and the damage check
+    as monitors_batch's BatchedDamageMonitor, the same models on the same samples, stepped off the 2 ms loop
+    when read and committed once per sequencer period. Measured, their C++ sample window costs about what
+    they save; False keeps the 500 Hz CardReaderOracle and the 100 Hz DamageMonitor."""
     builder = DiagramBuilder()
 
     # Plant and scene graph: the scenario's plant section (2 ms, the WAM's 500 Hz; SAP; hydroelastic with fallback).
@@ -151,7 +151,7 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         systems["detector"] = det
     # Off the 2 ms loop (reader_batch, monitors_batch): C++ holds keep the last samples of the plant's positions;
     # the reader and the damage monitor step through them when read, and commit once per sequencer period.
-    batched = with_sequencer if batched_reader is None else batched_reader
+    batched = batched_reader
     batch = int(round(SEQUENCER_PERIOD / scenario.time_step))
     lagged_poses = scenario.plant.use_sampled_output_ports
     window = add_sample_window(builder, plant, scenario.time_step, batch + 1) if batched else None
