@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import cProfile
 import io
-import platform
 import pstats
 import time
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -111,7 +110,3 @@ def profile_trials(detector: str, n: int) -> str:
     text = io.StringIO()
     pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(25)
     return f"{n} trials: {simulated:.1f} s simulated in {time.process_time() - start:.1f} s of CPU\n" + text.getvalue()
-
-
-def machine_name() -> str:
-    return platform.processor() or platform.machine()
