@@ -33,14 +33,14 @@ from .box_detector import for_model as detector_for_model
 from .card import CardModel, X_GripCard, add_card, card_mass
 from .inspection import TrialInspector
 from .monitors import ContactMonitor, DamageMonitor
+from .monitors_batch import BatchedDamageMonitor
 from .motion import JointMoveSource
 from .reader import CardReaderOracle, ReaderSpec, StripeSpec
-from .monitors_batch import BatchedDamageMonitor
 from .reader_batch import add_batched_reader_oracle, add_sample_window
 from .robot import WAM_HOME, add_wam_and_hand
 from .scenario import Scenario
 from .sensing import add_torque_sensing
-from .sequencer import SEQUENCER_PERIOD
+from .sequencer import SEQUENCER_PERIOD, KnnSequencer
 from .workcell import Workcell, add_workcell
 
 
@@ -149,8 +149,8 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         builder.Connect(moves.GetOutputPort("move_status"), move_id.get_input_port())
         builder.Connect(move_id.get_output_port(), det.GetInputPort("move_index"))
         systems["detector"] = det
-    # Off the 2 ms loop (reader_batch, monitors_batch): C++ holds keep the last samples of the plant's positions;
-    # the reader and the damage monitor step through them when read, and commit once per sequencer period.
+    # Opt-in, off the 2 ms loop (reader_batch, monitors_batch): C++ holds keep the last samples of the plant's
+    # positions; the reader and the damage monitor step through them when read, and commit once per sequencer tick.
     batched = batched_reader
     batch = int(round(SEQUENCER_PERIOD / scenario.time_step))
     lagged_poses = scenario.plant.use_sampled_output_ports
@@ -180,7 +180,6 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         builder.Connect(plant.get_body_poses_output_port(), damage.GetInputPort("body_poses"))
     systems["damage_monitor"] = damage
     if with_sequencer:
-        from .sequencer import KnnSequencer
         if not with_reader_oracle:
             raise ValueError("build_station: the sequencer needs the reader oracle (its only success signal)")
         sequencer = builder.AddNamedSystem("knn_sequencer", KnnSequencer(scenario.sequencer.move_duration))
