@@ -721,6 +721,10 @@ def goals(result: Dict) -> List[Dict]:
     station = ratios["station_over_slot"]
     rows.append(dict(goal=f"the station the experiments use at <= {GOAL_STATION_COST_RATIO}x the cost of (b)",
                      value=station, met=station <= GOAL_STATION_COST_RATIO, how="same run"))
+    rows.append(dict(goal="`cardswipe reproduce --trials 100 --workers 2` in <= 10 min", value=None, met=None,
+                     how="scripts/bench_trial.py --conditions all"))
+    rows.append(dict(goal="every physics check passes", value=None, met=None,
+                     how="the tests: pytest tests/test_card.py tests/test_station.py tests/test_detection_physics.py"))
     return rows
 
 
