@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses as dc
 import math
 
-from cardswipe_drake.scenario import ISO_TRACK2_HEIGHT, CardConfig, ReaderConfig, Scenario
+from cardswipe_drake.scenario import DEFAULT_TIME_STEP, ISO_TRACK2_HEIGHT, CardConfig, ReaderConfig
 
 _CARD = CardConfig()
 _READER = ReaderConfig()
@@ -119,7 +119,7 @@ class ReaderSpec:
     slot_gap: float = _READER.gap
     slot_depth: float = _READER.depth
     slot_length: float = _READER.body_length
-    period: float = Scenario.time_step
+    period: float = DEFAULT_TIME_STEP
 
     def __post_init__(self):
         _check(self.head_wall in (-1, 1) and not isinstance(self.head_wall, bool), "reader.head_wall", "-1 or +1",

@@ -14,7 +14,7 @@ from typing import Dict, Optional
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -67,11 +67,7 @@ def build_key_lock_station(scenario: KeyLockScenario, meshcat: Optional[Meshcat]
                            detector=None, detector_signal: Optional[str] = None) -> KeyLockStation:
     base, task = scenario.base, scenario.task
     builder = DiagramBuilder()
-    config = MultibodyPlantConfig(time_step=base.time_step,
-                                  discrete_contact_approximation=base.discrete_contact_approximation,
-                                  contact_model=base.contact_model,
-                                  sap_near_rigid_threshold=base.sap_near_rigid_threshold)
-    plant, scene_graph = AddMultibodyPlant(config, builder)
+    plant, scene_graph = AddMultibodyPlant(base.plant, builder)  # the scenario's plant section
     robot = add_wam_and_hand(plant, Parser(plant))
     key = add_key(plant, task.blank, task.key(), plant.GetFrameByName(CARD_GRIP_FRAME, robot.hand))
     # The trial's lock first (it carries the fixture board), then the others on the board, held locked.
