@@ -8,6 +8,7 @@
 
 --against REV checks REV out in a temporary git worktree and runs REV's own scripts/bench_sim.py (its package,
 its own process) between this revision's rounds; the ratios are this revision's cost over REV's per case.
+Each revision runs its own code, so one from before the package layout (issue 12) runs its flat modules.
 """
 
 from __future__ import annotations

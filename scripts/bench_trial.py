@@ -10,6 +10,7 @@
 
 --against REV checks REV out in a temporary git worktree and runs REV's own scripts/bench_trial.py (its package,
 its own process) on the same trials and the same background model, between this revision's rounds.
+Each revision runs its own code, so one from before the package layout (issue 12) runs its flat modules.
 Needs a background model: --detector model.npz, or one is calibrated (n = --calibration-samples) first.
 """
 
