@@ -232,12 +232,13 @@ def summarize(station, context, sim_time: float, wall_time: float) -> Dict:
     contact = no_monitor if station.contact_monitor is None else d.GetOutputPort("contact_stats").Eval(context)
     monitored = station.contact_monitor is not None
     damage = d.GetOutputPort("damage").Eval(context)
+    plant_config = station.scenario.plant
     summary = dict(
         sim_time_s=float(sim_time),
         wall_time_s=float(wall_time),
         realtime_factor=float(sim_time / wall_time) if wall_time > 0 else float("inf"),
         time_step_s=station.scenario.time_step,
-        contact_model=f"{station.scenario.plant.contact_model} ({station.scenario.plant.discrete_contact_approximation})",
+        contact_model=f"{plant_config.contact_model} ({plant_config.discrete_contact_approximation})",
         hydroelastic_contact_steps=int(contact[0]) if monitored else None,
         point_contact_steps=int(contact[4]) if monitored else None,
         peak_contact_force_n=float(contact[1]) if monitored else None,
