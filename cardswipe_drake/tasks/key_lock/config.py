@@ -26,7 +26,7 @@ from typing import List, Optional
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from ...scenario import Scenario, load_scenario
+from ...scenario import LEGACY_PLANT_KEYS, Scenario, load_scenario
 
 # EN 1303 (cylinders for locks), category of use 1: "keys shall resist a torque of 2.5 N m and still be
 # usable" (as summarised by lockwiki.com/index.php/EN_1303). The figure a key is rated to survive in twist.
@@ -364,7 +364,8 @@ class _UniqueKeyLoader(yaml.SafeLoader):
                 raise _DuplicateKey(f"key {key!r} appears twice in one mapping (line {key_node.start_mark.line + 1})")
             seen.add(key)
         return super().construct_mapping(node, deep)
-_SCENARIO_KEYS = {f.name for f in dc.fields(Scenario)}
+# The old top-level plant keys (time_step, ...) too: load_scenario moves them into the `plant:` section.
+_SCENARIO_KEYS = {f.name for f in dc.fields(Scenario)} | set(LEGACY_PLANT_KEYS)
 
 
 def load_key_lock_scenario(path: Optional[str | Path] = None, overrides: Optional[List[str]] = None,
