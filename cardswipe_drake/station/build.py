@@ -23,7 +23,7 @@ from pydrake.geometry import (CollisionFilterDeclaration, GeometrySet, Meshcat, 
                               MeshcatVisualizerParams, Role, SceneGraph)
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -115,18 +115,15 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
                             "sequencer's only success signal)")
     builder = DiagramBuilder()
 
-    # Plant and scene graph: 2 ms (the WAM's 500 Hz), SAP, hydroelastic with point-contact fallback.
-    plant_config = MultibodyPlantConfig(time_step=scenario.time_step,
-                                        discrete_contact_approximation=scenario.discrete_contact_approximation,
-                                        contact_model=scenario.contact_model,
-                                        sap_near_rigid_threshold=scenario.sap_near_rigid_threshold)
-    plant, scene_graph = AddMultibodyPlant(plant_config, builder)
+    # Plant and scene graph: the scenario's plant section (2 ms, the WAM's 500 Hz; SAP; hydroelastic with
+    # point-contact fallback), Drake's MultibodyPlantConfig as in hardware_sim.
+    plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
 
     # Models: the robot, then the task's object (welded in the grasp) and target.
     robot, models = add_models(plant, scenario)
     plant.Finalize()
-    _exclude_robot_object_collisions(plant, scene_graph, robot, models.object)
-    _hold_object_joints(builder, plant, models.object)
+    exclude_robot_object_collisions(plant, scene_graph, robot, models.object)
+    hold_object_joints(builder, plant, models.object)
     parts = StationParts(plant=plant, scene_graph=scene_graph, scenario=scenario, wam=robot.wam, hand=robot.hand,
                          models=models)
 
@@ -187,7 +184,9 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         builder.Connect(sequencer.GetOutputPort("path_command"), moves.GetInputPort("path_command"))
 
     # Logs at the WAM's 500 Hz (VectorLogSink is C++: almost free).
-    logged = dict(signals, wam_state=wam_state, desired_state=moves.GetOutputPort("desired_state"))
+    logged = dict(signals, wam_state=wam_state, desired_state=moves.GetOutputPort("desired_state"),
+                  # [move_id, progress, done, stopped]: where a trial's seconds go (benchmarks/time_budget.py).
+                  move_status=moves.GetOutputPort("move_status"))
     if contacts is not None:
         logged["contact_stats"] = contacts.GetOutputPort("contact_stats")
     loggers = {name: LogVectorOutput(port, builder, scenario.time_step) for name, port in logged.items()}
@@ -259,7 +258,7 @@ def make_control_plant(scenario: Scenario) -> MultibodyPlant:
     return plant
 
 
-def _exclude_robot_object_collisions(plant, scene_graph, robot, object_instance):
+def exclude_robot_object_collisions(plant, scene_graph, robot, object_instance):
     """The arm, hand and held object never collide with each other: the object is welded in the grasp, and self
     collision of the arm is outside this study."""
     ids = []
@@ -270,7 +269,7 @@ def _exclude_robot_object_collisions(plant, scene_graph, robot, object_instance)
     scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(geometry_set))
 
 
-def _hold_object_joints(builder, plant, object_instance):
+def hold_object_joints(builder, plant, object_instance):
     """The held object's actuated joints (the card's hinges, PD-controlled springs) hold its unstressed shape:
     set point zero angle, zero rate, and no feed-forward actuation."""
     n = plant.num_actuated_dofs(object_instance)

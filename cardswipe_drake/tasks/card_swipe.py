@@ -48,6 +48,14 @@ class CardSwipeModels(TaskModels):
     workcell: Workcell = None
 
 
+def card_reader_oracle(scenario: Scenario, models: CardSwipeModels) -> CardReaderOracle:
+    """The card task's success oracle, not yet in a diagram (add_oracle adds and wires it; the benchmarks also time
+    it alone): the card's track, the scenario's reader at the plant's step, the card's segments."""
+    return CardReaderOracle(StripeSpec.from_config(scenario.card),
+                            ReaderSpec.from_config(scenario.reader, period=scenario.time_step),
+                            models.workcell.X_WR, models.card.segments)
+
+
 class CardSwipeTask(Task):
     name = "card-swipe"
     phases = PHASES
@@ -82,10 +90,8 @@ class CardSwipeTask(Task):
         return solve_card_pose(station, card_pose_in_world(station, p_R), seed)
 
     def add_oracle(self, builder, station: StationParts) -> OracleHandles:
-        scenario, plant, models = station.scenario, station.plant, station.models
-        oracle = builder.AddNamedSystem("card_reader", CardReaderOracle(
-            StripeSpec.from_config(scenario.card), ReaderSpec.from_config(scenario.reader, period=scenario.time_step),
-            models.workcell.X_WR, models.card.segments))
+        plant = station.plant
+        oracle = builder.AddNamedSystem("card_reader", card_reader_oracle(station.scenario, station.models))
         builder.Connect(plant.get_body_poses_output_port(), oracle.GetInputPort("body_poses"))
         return OracleHandles(system=oracle, success=oracle.GetOutputPort("success"),
                              reason=oracle.GetOutputPort("reason"), successes=oracle.GetOutputPort("successes"))
