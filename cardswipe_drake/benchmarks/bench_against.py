@@ -26,6 +26,7 @@ def revision_worktree(revision: str, repository: Path = REPOSITORY) -> Iterator[
     added = subprocess.run(["git", "-C", str(repository), "worktree", "add", "--detach", str(worktree), revision],
                            capture_output=True, text=True)
     if added.returncode != 0:
+        folder.rmdir()  # nothing was checked out into it
         raise AgainstError(f"--against {revision}: cannot check it out ({added.stderr.strip()})")
     try:
         yield worktree
