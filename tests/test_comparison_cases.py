@@ -53,4 +53,5 @@ def test_the_quick_set_is_six_of_the_cases_with_walls_and_clear_runs():
     assert len(set(names)) == len(names) == 16 and len(quick) == 6
     assert {c.name for c in quick} <= set(names)
     assert {c.kind for c in quick} == {"wall", "clear"} and any(c.mid_air for c in quick)
-    assert [c.name for c in every if not c.scored] == ["swipe offset (8, 0), in-gap start", "well-aimed plan_swipe down"]
+    assert [c.name for c in every if not c.scored] == ["swipe offset (8, 0), in-gap start",
+                                                       "well-aimed plan_swipe down"]
