@@ -14,7 +14,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from cardswipe_drake.experiments import runner as experiments
 from cardswipe_drake.experiments.memory import rebuild_models, trial_seed
 from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.detection.calibration import calibrate

@@ -15,7 +15,6 @@ import sys
 import tempfile
 from pathlib import Path
 
-from cardswipe_drake.experiments import runner as experiments
 from cardswipe_drake.experiments.memory import rebuild_models, trial_seed
 from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.runs import trials

@@ -151,7 +151,6 @@ def free_space_moves_with_probe(scenario):
     moves = calibration_moves(station, np.random.default_rng(HELD_OUT_SEED), count=3)
     simulator = make_simulator(station, moves[0][0])
     context = simulator.get_mutable_context()
-    source = station.move_source
     detector = station.detector
     seen, step, k = [], scenario.time_step, 0
     for destination, duration, straight in moves[1:]:

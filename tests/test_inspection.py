@@ -6,7 +6,6 @@ import dataclasses as dc
 import numpy as np
 import pytest
 
-from cardswipe_drake.experiments import runner as experiments
 from cardswipe_drake.experiments.memory import rebuild_models
 from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.runs import trials

@@ -15,7 +15,6 @@ import pytest
 from browser import MeshcatBrowser
 from PIL import Image
 
-from cardswipe_drake.experiments import runner as experiments
 from cardswipe_drake.experiments.memory import rebuild_models, trial_seed
 from cardswipe_drake.experiments.conditions import conditions_for
 from cardswipe_drake.detection.calibration import calibrate

@@ -41,8 +41,6 @@ def record_free_space_signals(scenario: Scenario, samples: int, seed: int) -> Fr
     moves = calibration_moves(station, rng, count=max(3, int(np.ceil(needed_time / 0.4)) + 3))
     simulator = make_simulator(station, moves[0][0], seed=seed)
     context = simulator.get_mutable_context()
-    source = station.move_source
-    source_context = source.GetMyMutableContextFromRoot(context)
     starts = []
     for destination, duration, straight in moves[1:]:
         if context.get_time() >= needed_time:
@@ -278,8 +276,6 @@ def in_diagram_free_space(scenario: Scenario, model: BackgroundModel, seed: int,
     plan = calibration_moves(station, np.random.default_rng(seed), count=moves + 1)
     simulator = make_simulator(station, plan[0][0], seed=seed)
     context = simulator.get_mutable_context()
-    source = station.move_source
-    source_context = source.GetMyMutableContextFromRoot(context)
     latch = station.detector.GetOutputPort("constrained")
     detector_context = station.detector.GetMyContextFromRoot(context)
     stopped = 0
