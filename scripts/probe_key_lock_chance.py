@@ -16,8 +16,8 @@ import json
 
 import numpy as np
 
-from cardswipe_drake.learner import sample_candidates
-from cardswipe_drake.simulation import make_simulator
+from cardswipe_drake.sequencing.learner import sample_candidates
+from cardswipe_drake.runs.simulation import make_simulator
 from cardswipe_drake.tasks.key_lock.anchors import STRAIGHT_PHASES, compute_key_anchors, straight_tip_path
 from cardswipe_drake.tasks.key_lock.calibration import calibrate, start_configuration
 from cardswipe_drake.tasks.key_lock.config import load_key_lock_scenario, with_held_key

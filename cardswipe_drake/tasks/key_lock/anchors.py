@@ -30,9 +30,9 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import Solve
 from pydrake.trajectories import PiecewisePolynomial
 
-from ...motion import min_jerk
-from ...poses import IkError
-from ...robot import WAM_HOME, WAM_JOINT_NAMES
+from cardswipe_drake.station.motion import min_jerk
+from cardswipe_drake.world.poses import IkError
+from cardswipe_drake.world.robot import WAM_HOME, WAM_JOINT_NAMES
 
 PHASES = ("start", "insert", "turn")
 STRAIGHT_PHASES = frozenset({"insert", "turn"})

@@ -12,12 +12,13 @@ from typing import Optional
 
 import numpy as np
 
-from ...detector import BackgroundModel
-from ...learner import sample_candidates
-from ...simulation import make_simulator
-from .anchors import STRAIGHT_PHASES, compute_key_anchors, key_pose_in_world, solve_key_pose, straight_tip_path
-from .config import KeyLockScenario, mid_air
-from .station import build_key_lock_station
+from cardswipe_drake.detection.background_model import BackgroundModel
+from cardswipe_drake.sequencing.learner import sample_candidates
+from cardswipe_drake.runs.simulation import make_simulator
+from cardswipe_drake.tasks.key_lock.anchors import (STRAIGHT_PHASES, compute_key_anchors, key_pose_in_world,
+                                                  solve_key_pose, straight_tip_path)
+from cardswipe_drake.tasks.key_lock.config import KeyLockScenario, mid_air
+from cardswipe_drake.tasks.key_lock.station import build_key_lock_station
 
 SIGNAL_PORTS = {"measured": "measured_torque", "residual": "external_torque_estimate"}
 START_OUT = 0.15  # m: the start configuration's tip, out from the face on the keyway's axis

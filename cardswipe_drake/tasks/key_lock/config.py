@@ -26,7 +26,7 @@ from typing import List, Optional
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from ...scenario import Scenario, load_scenario
+from cardswipe_drake.scenario import Scenario, load_scenario
 
 # EN 1303 (cylinders for locks), category of use 1: "keys shall resist a torque of 2.5 N m and still be
 # usable" (as summarised by lockwiki.com/index.php/EN_1303). The figure a key is rated to survive in twist.

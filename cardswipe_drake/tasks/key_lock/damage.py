@@ -27,8 +27,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from .config import KeyLockConfig
-from .oracle import STATUS_SIZE
+from cardswipe_drake.tasks.key_lock.config import KeyLockConfig
+from cardswipe_drake.tasks.key_lock.oracle import STATUS_SIZE
 
 KEY_TWISTED = "key_twisted"
 KEY_BENT = "key_bent"

@@ -25,7 +25,7 @@ from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import (ModelInstanceIndex, PdControllerGains, RevoluteJoint, SpatialInertia,
                                     UnitInertia, WeldJoint)
 
-from .config import KeyBlankConfig, KeyConfig, KeyLockConfig, LockConfig, LockPlacement
+from cardswipe_drake.tasks.key_lock.config import KeyBlankConfig, KeyConfig, KeyLockConfig, LockConfig, LockPlacement
 
 KEY_MODEL_NAME = "key"
 PLUG_JOINT = "plug_joint"

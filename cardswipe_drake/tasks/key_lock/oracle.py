@@ -40,7 +40,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from .config import KeyLockConfig
+from cardswipe_drake.tasks.key_lock.config import KeyLockConfig
 
 OPEN = "open"
 MISSED_KEYWAY = "missed_keyway"

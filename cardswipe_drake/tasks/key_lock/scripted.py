@@ -11,9 +11,9 @@ from typing import Optional
 
 import numpy as np
 
-from ...robot import WAM_HOME
-from ...simulation import make_simulator
-from .anchors import key_pose_in_world, solve_key_pose, straight_tip_path
+from cardswipe_drake.world.robot import WAM_HOME
+from cardswipe_drake.runs.simulation import make_simulator
+from cardswipe_drake.tasks.key_lock.anchors import key_pose_in_world, solve_key_pose, straight_tip_path
 
 SETTLE = 0.2  # s at rest before the first move
 PRE_INSERT = 0.015  # m: the tip this far out from the face before the insert

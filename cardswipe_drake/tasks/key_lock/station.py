@@ -20,15 +20,16 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain, Saturation
 
-from ...detector import ConstraintDetector
-from ...motion import JointMoveSource
-from ...robot import CARD_GRIP_FRAME, WAM_HOME, add_wam_and_hand
-from ...sensing import add_torque_sensing
-from ...station import DAMAGE_PERIOD
-from .config import KeyLockConfig, KeyLockScenario
-from .damage import KeyDamageMonitor
-from .models import KeyModel, LockModel, add_key, add_lock, exclude_collisions, key_mass
-from .oracle import LockOracle
+from cardswipe_drake.detection.detector import ConstraintDetector
+from cardswipe_drake.station.motion import JointMoveSource
+from cardswipe_drake.world.robot import CARD_GRIP_FRAME, WAM_HOME, add_wam_and_hand
+from cardswipe_drake.station.sensing import add_torque_sensing
+from cardswipe_drake.tasks.card_swipe import DAMAGE_PERIOD
+from cardswipe_drake.tasks.key_lock.config import KeyLockConfig, KeyLockScenario
+from cardswipe_drake.tasks.key_lock.damage import KeyDamageMonitor
+from cardswipe_drake.tasks.key_lock.models import (KeyModel, LockModel, add_key, add_lock, exclude_collisions,
+                                                 key_mass)
+from cardswipe_drake.tasks.key_lock.oracle import LockOracle
 
 
 @dc.dataclass
@@ -46,6 +47,11 @@ class KeyLockStation:
     other_locks: list
     systems: Dict[str, object]
     meshcat: Optional[Meshcat] = None
+
+    @property
+    def move_source(self) -> JointMoveSource:
+        """The move source (what runs.simulation.make_simulator resets), as station.build.Station names it."""
+        return self.systems["move_source"]
 
     def plant_context(self, root_context):
         return self.plant.GetMyContextFromRoot(root_context)
