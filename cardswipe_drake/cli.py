@@ -76,7 +76,23 @@ def _keep_serving(args, meshcat) -> None:
 
 def _load(args):
     from cardswipe_drake.scenario import load_scenario
-    return load_scenario(args.scenario, args.overrides)
+    scenario = load_scenario(args.scenario, args.overrides)
+    if getattr(args, "task", None) and args.task != scenario.task:
+        scenario = _with_task(scenario, args.task)
+    return scenario
+
+
+def _with_task(scenario, name):
+    """--task NAME: the scenario with `task: NAME`; the key-lock task's section written out (its defaults unless
+    the scenario file set it), so the stored scenario says what the trials ran."""
+    import dataclasses
+    from cardswipe_drake.tasks import get_task
+    from cardswipe_drake.world.key_lock_config import KeyLockConfig
+    get_task(name)
+    scenario = dataclasses.replace(scenario, task=name)
+    if name == "key-lock" and scenario.key_lock is None:
+        scenario = dataclasses.replace(scenario, key_lock=KeyLockConfig())
+    return scenario
 
 
 def _meshcat(args):
@@ -272,7 +288,7 @@ def _run_experiments(args, conditions) -> int:
         for key, row in summary.items():
             low, high = row["ci95"]
             print(f"| {key} | {row['successes']}/{row['trials']} | {row['success_rate']:.2f} | "
-                  f"[{low:.2f}, {high:.2f}] | {row['paper_success_rate']:.2f} | {row['damaged']} | "
+                  f"[{low:.2f}, {high:.2f}] | {_rate(row['paper_success_rate'])} | {row['damaged']} | "
                   f"{row['bound_hits']} | {row['errors']} | {row['wall_time_s']:.0f} |")
         print(f"report: {out_dir / 'report.md'}")
     _keep_serving(args, meshcat)
@@ -281,6 +297,10 @@ def _run_experiments(args, conditions) -> int:
               f"{out_dir / 'trials.csv'} starts with 'error: '): exit status {EXIT_TRIAL_ERRORS}", file=sys.stderr)
         return EXIT_TRIAL_ERRORS
     return 0
+
+
+def _rate(value) -> str:
+    return "-" if value is None else f"{value:.2f}"
 
 
 def cmd_restore(args) -> int:
@@ -310,16 +330,46 @@ def _watch_trials(args):
 
 
 def cmd_experiment(args) -> int:
-    return _run_experiments(args, conditions.conditions_for(args.exp, args.condition))
+    task = _experiment_task(args)
+    if task.name == "card-swipe":
+        if args.exp is None:
+            raise conditions.ExperimentError("--exp: expected 1 or 2 (the paper's experiment) for the card-swipe task")
+        return _run_experiments(args, conditions.conditions_for(args.exp, args.condition))
+    if args.exp is not None:
+        raise conditions.ExperimentError(f"--exp {args.exp}: the paper's experiments are the card-swipe task's; "
+                                         f"task {task.name} runs its own (omit --exp; --condition picks one)")
+    return _run_experiments(args, _task_conditions(task, args.condition))
 
 
 def cmd_reproduce(args) -> int:
     args.resume = args.resume or False
+    task = _experiment_task(args)
+    if task.name != "card-swipe":
+        return _run_experiments(args, _task_conditions(task, None))
     return _run_experiments(args, conditions.all_conditions())
+
+
+def _experiment_task(args):
+    """--task (default: the scenario's `task`), checked against the registry (exit 2 naming the known ones)."""
+    from cardswipe_drake.tasks import get_task
+    return get_task(args.task or _load(args).task)
+
+
+def _task_conditions(task, name):
+    """Every condition of `task` (tasks.base.Task.conditions), or the one called `name`."""
+    every = [c for group in task.conditions().values() for c in group.values()]
+    if name is None:
+        return every
+    chosen = [c for c in every if c.name == name]
+    if not chosen:
+        raise conditions.ExperimentError(f"--condition {name!r}: task {task.name} has no such condition; expected "
+                                         f"one of {[c.name for c in every]}")
+    return chosen
 
 
 def _experiment_args(p):
     _scenario_args(p)
+    p.add_argument("--task", metavar="NAME", help="the task (`cardswipe tasks`; default: the scenario's `task`)")
     p.add_argument("--trials", type=int_in(1, 10 ** 6), default=100, help="trials per condition (the paper: 100)")
     p.add_argument("--seed", type=int_in(0, 2 ** 32 - 1), help="base seed (default: the scenario's)")
     p.add_argument("--workers", type=int_in(1, 1024), help="processes, one condition each (default: the cores)")
@@ -468,9 +518,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = _verb(verbs, "experiment", "one of the paper's experiments (§VI): all or one condition",
               _example("cardswipe experiment --exp 1 --condition both --trials 100 --out runs/exp1"),
               EXPERIMENT_EXIT)
-    p.add_argument("--exp", type=int, required=True, choices=[1, 2], help="the experiment: 1 (Fig. 8) or 2 (Fig. 9)")
+    p.add_argument("--exp", type=int, choices=[1, 2],
+                   help="the card task's experiment: 1 (Fig. 8) or 2 (Fig. 9) (required for it)")
     p.add_argument("--condition", help="Exp 1: neither, learning, detector, both; Exp 2: top-down, bottom-up, "
-                                       "top-down-no-learning, bottom-up-no-learning (default: all)")
+                                       "top-down-no-learning, bottom-up-no-learning; another task's: `cardswipe "
+                                       "tasks` (default: all)")
     _experiment_args(p)
     p.set_defaults(run=cmd_experiment)
 

@@ -22,7 +22,10 @@ from typing import List, Optional
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from cardswipe_drake.scenario_fields import FIELD_SPECS, FieldError, check_fields, check_value, describe_keys
+from cardswipe_drake.scenario_fields import (FIELD_SPECS, TASK_SECTIONS, FieldError, check_fields, check_value,
+                                             describe_keys)
+from cardswipe_drake.world.key_lock_config import KeyLockConfig, KeyLockConfigError, check_key_lock_yaml
+from cardswipe_drake.world.key_lock_config import validate as validate_key_lock
 
 CARD_THICKNESS_ISO = 0.76e-3
 # ISO/IEC 7811: track 2's centre line 5.664 + 1.5 * 2.794 mm above the card's bottom edge; the head sits there.
@@ -230,6 +233,9 @@ class Scenario:
     sequencer: SequencerConfig = dc.field(default_factory=SequencerConfig)
     anchors: AnchorsConfig = dc.field(default_factory=AnchorsConfig)
     station: StationConfig = dc.field(default_factory=StationConfig)
+    # The key-lock task's own tree (world/key_lock_config.py; scenarios/key-lock.yaml): None for the card task, so
+    # a card scenario's YAML (and every run stored from one) is what it was before the key-lock task existed.
+    key_lock: Optional[KeyLockConfig] = None
 
 
 # The classes whose source holds the fields' comments (`cardswipe scenario keys`).
@@ -299,8 +305,16 @@ def scenario_keys() -> List[dict]:
     return describe_keys(load_scenario(), _SECTION_CLASSES)
 
 
+def _check_task_section(section: str, value, where: str) -> None:
+    """A task's own section (TASK_SECTIONS) through that task's checks: known keys and kinds."""
+    try:
+        check_key_lock_yaml(value, f"{where} ({section})")
+    except KeyLockConfigError as e:
+        raise ScenarioError(f"scenario {where}: {section}: {e}") from None
+
+
 def _check_key_path(parts: List[str]) -> None:
-    node = Scenario()
+    node = Scenario(key_lock=KeyLockConfig())
     for i, part in enumerate(parts):
         names = [f.name for f in dc.fields(node)] if dc.is_dataclass(node) else []
         if part not in names:
@@ -378,6 +392,9 @@ def _check_tree(data: dict, node, prefix: str, where: str) -> None:
             section = prefix[:-1] or "the scenario"
             raise ScenarioError(f"scenario {where}: unknown key {dotted!r}: {section} has {names}")
         default = getattr(node, key)
+        if dotted in TASK_SECTIONS:
+            _check_task_section(dotted, value, where)
+            continue
         if dc.is_dataclass(default):
             if not isinstance(value, dict):
                 keys = [f.name for f in dc.fields(default)]
@@ -451,6 +468,11 @@ def validate(s: Scenario) -> None:
         check_fields(s)
     except FieldError as e:
         raise ScenarioError(f"scenario field {e}") from None
+    if s.key_lock is not None:
+        try:
+            validate_key_lock(s.key_lock)
+        except KeyLockConfigError as e:
+            raise ScenarioError(f"scenario field key_lock.{e}") from None
     c = s.card
     _require(c.hydroelastic_modulus > 0 or s.reader.hydroelastic_modulus > 0, "card.hydroelastic_modulus",
              "> 0 unless reader.hydroelastic_modulus > 0 (two rigid bodies make no hydroelastic contact)",

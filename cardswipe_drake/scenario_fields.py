@@ -85,6 +85,10 @@ def _gains(unit: str) -> FieldSpec:
     return FieldSpec(unit, 0.0, 1e8, length=(7, 7), expected=f"7 finite gains >= 0 and <= 1e8 ({unit})")
 
 
+# Sections a task checks with its own validator (world/key_lock_config.validate), not with FIELD_SPECS: optional
+# (None unless that task is chosen), and their tree has lists of mappings (the locks, the keys).
+TASK_SECTIONS = frozenset({"key_lock"})
+
 # Every leaf of the Scenario tree, by dotted key. test_scenario checks that the two stay in step.
 FIELD_SPECS = {
     "task": FieldSpec(expected="a task's name (`cardswipe tasks` lists them)"),
@@ -222,7 +226,8 @@ def check_value(key: str, value, spec: FieldSpec) -> None:
 def check_fields(scenario) -> None:
     """Checks every leaf of `scenario` against FIELD_SPECS; raises FieldError naming the first bad one."""
     for key, _, value in leaf_fields(scenario):
-        check_value(key, value, FIELD_SPECS[key])
+        if key.split(".")[0] not in TASK_SECTIONS:
+            check_value(key, value, FIELD_SPECS[key])
 
 
 # --- the listing of `cardswipe scenario keys` -----------------------------------------------------------------
@@ -268,6 +273,8 @@ def describe_keys(scenario, owner_classes: Sequence[type]) -> List[dict]:
         for field in dc.fields(node):
             value = getattr(node, field.name)
             key = prefix + field.name
+            if key in TASK_SECTIONS:
+                continue
             if dc.is_dataclass(value):
                 walk(value, key + ".")
                 continue

@@ -59,8 +59,10 @@ def test_bad_file_names_the_file_and_the_key(tmp_path):
 
 def test_every_field_has_its_range_and_every_range_its_field():
     from cardswipe_drake.scenario import Scenario
-    from cardswipe_drake.scenario_fields import FIELD_SPECS, leaf_fields
-    assert [key for key, _, _ in leaf_fields(Scenario())] == list(FIELD_SPECS)
+    from cardswipe_drake.scenario_fields import FIELD_SPECS, TASK_SECTIONS, leaf_fields
+    # A task's own section (key_lock) is checked by its task's validator (tests/test_key_lock_config.py).
+    assert [key for key, _, _ in leaf_fields(Scenario()) if key.split(".")[0] not in TASK_SECTIONS] == \
+        list(FIELD_SPECS)
 
 
 @pytest.mark.parametrize("override", [

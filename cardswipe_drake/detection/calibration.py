@@ -45,6 +45,9 @@ def calibration_moves(station, rng: np.random.Generator, count: int):
     its anchors' region), the returns the sequencer makes after a failure (slide -> insert -> start), back to
     the start configuration; and the Exp. 1 slide from the top of the gap and back."""
     task = station.task
+    own = task.calibration_moves(station, rng, count)
+    if own is not None:  # the task's own kinds (e.g. the key-lock task's insert and turn)
+        return own
     d = station.scenario.sequencer.move_duration
     straight = {phase: phase in task.straight_phases() for phase in ("start", "insert", "slide")}
     moves = []

@@ -241,8 +241,9 @@ def summarize_conditions(store: TrialStore, conditions: Sequence[Condition]) -> 
         entry = {
             "experiment": condition.experiment, "name": condition.name,
             "trials": 0, "successes": 0, "success_rate": None, "ci95": None,
-            "paper_success_rate": PAPER_RESULTS[experiment][condition.name],
-            "paper_trials": PAPER_TRIALS[experiment][condition.name],
+            # Another task's conditions carry their own target rate (Condition.target_rate).
+            "paper_success_rate": PAPER_RESULTS.get(experiment, {}).get(condition.name, condition.target_rate),
+            "paper_trials": PAPER_TRIALS.get(experiment, {}).get(condition.name),
             "damaged": 0, "bound_hits": 0,
             "errors": sum(map(is_error, trials)),
             "mean_moves": None, "mean_detector_firings": None,

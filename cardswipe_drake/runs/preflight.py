@@ -12,6 +12,7 @@ from cardswipe_drake.outputs import check_output_folder
 from cardswipe_drake.world.poses import IkError
 from cardswipe_drake.scenario import Scenario, with_station
 from cardswipe_drake.station.build import build_station
+from cardswipe_drake.tasks import get_task
 
 
 def check_experiment_inputs(scenario: Scenario, conditions: Sequence[Condition], out_dir,
@@ -30,13 +31,21 @@ def check_experiment_inputs(scenario: Scenario, conditions: Sequence[Condition],
 def check_anchors_reachable(scenario: Scenario, conditions: Sequence[Condition]) -> None:
     """Solves the anchors and start configurations of every direction and phase list the conditions use, as the
     trials will; an unreachable point raises ExperimentError naming the scenario fields that place it."""
-    station = build_station(with_station(scenario, oracle=False, contact_monitor=False))
+    task = get_task(scenario.task)
+    built = {}  # one station per variant's world (the card's variants share one)
     for direction in sorted({c.direction for c in conditions}):
+        world = task.scenario_for_variant(scenario, direction)
+        if id(world) not in built:
+            built[id(world)] = (world, build_station(with_station(world, oracle=False, contact_monitor=False)))
+        station = built[id(world)][1]
         try:
             anchors = station.task.anchors(station, direction)
             for phases in sorted({tuple(c.phases) for c in conditions if c.direction == direction}):
                 station.task.start_configuration(station, list(phases), direction, anchors)
         except IkError as e:
+            if task.name != "card-swipe":
+                raise ExperimentError(f"task {task.name}, variant {direction}: the WAM cannot reach the anchors "
+                                      f"({e}); see the task's scenario section") from None
             r = scenario.reader
             raise ExperimentError(
                 f"reader.slot_floor_position = {list(r.slot_floor_position)} m, reader.yaw_deg = {r.yaw_deg}: the "

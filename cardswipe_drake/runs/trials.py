@@ -25,6 +25,7 @@ from cardswipe_drake.scenario import Scenario, scenario_from_yaml, with_station
 from cardswipe_drake.sequencing.planner import SequencePlanner
 from cardswipe_drake.station.build import build_station
 from cardswipe_drake.station.visualization import start_meshcat
+from cardswipe_drake.tasks import get_task
 
 
 _LIVE = {"meshcat": None, "realtime_rate": 0.0, "view": "reader"}
@@ -53,7 +54,9 @@ class PhysicsTrialRunner:
             meshcat = self._live["meshcat"]
             if record and meshcat is None:
                 meshcat = start_meshcat()
-            scenario = with_station(self._scenario, sequencer=True, contact_monitor=self._contact_monitor,
+            # The variant's world (the key-lock task: which key in the hand, which lock the trial's).
+            scenario = get_task(self._scenario.task).scenario_for_variant(self._scenario, direction)
+            scenario = with_station(scenario, sequencer=True, contact_monitor=self._contact_monitor,
                                     view=self._live["view"])
             station = build_station(scenario, meshcat=meshcat, detector=detector)
             anchors = station.task.anchors(station, direction)

@@ -126,12 +126,13 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     robot, models = add_models(plant, scenario)
     plant.Finalize()
     _exclude_robot_object_collisions(plant, scene_graph, robot, models.object)
+    task.exclude_collisions(plant, scene_graph, models)
     _hold_object_joints(builder, plant, models.object)
     parts = StationParts(plant=plant, scene_graph=scene_graph, scenario=scenario, wam=robot.wam, hand=robot.hand,
                          models=models)
 
     # Controller: inverse dynamics of the arm, hand and (rigid) card, tracking the move source.
-    control_plant = make_control_plant(scenario)
+    control_plant = task.make_control_plant(scenario) or make_control_plant(scenario)
     k = scenario.controller
     controller = builder.AddNamedSystem("wam_controller", InverseDynamicsController(
         control_plant, kp=np.array(k.kp), ki=np.array(k.ki), kd=np.array(k.kd), has_reference_acceleration=True))
@@ -174,7 +175,7 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     damage = task.add_damage_monitor(builder, parts)
     if config.sequencer:
         sequencer = builder.AddNamedSystem("knn_sequencer", KnnSequencer(
-            scenario.sequencer.move_duration, straight_phases=task.straight_phases(),
+            task.move_durations(scenario), straight_phases=task.straight_phases(),
             straight_path=lambda q_from, q_to, duration: task.straight_path(parts, q_from, q_to, duration)))
         builder.Connect(moves.GetOutputPort("move_status"), sequencer.GetInputPort("move_status"))
         builder.Connect(wam_state, sequencer.GetInputPort("wam_state"))
@@ -274,6 +275,8 @@ def _hold_object_joints(builder, plant, object_instance):
     """The held object's actuated joints (the card's hinges, PD-controlled springs) hold its unstressed shape:
     set point zero angle, zero rate, and no feed-forward actuation."""
     n = plant.num_actuated_dofs(object_instance)
+    if n == 0:  # a rigid object (the key): nothing to hold
+        return
     flat = builder.AddNamedSystem("card_flat_shape", ConstantVectorSource(np.zeros(2 * n)))
     builder.Connect(flat.get_output_port(), plant.get_desired_state_input_port(object_instance))
     zero = builder.AddNamedSystem("card_no_actuation", ConstantVectorSource(np.zeros(n)))

@@ -9,9 +9,11 @@ from typing import Dict
 from cardswipe_drake.scenario import ScenarioError
 from cardswipe_drake.tasks.base import Task
 from cardswipe_drake.tasks.card_swipe import CardSwipeTask
+from cardswipe_drake.tasks.key_lock.task import KeyLockTask
 
 CARD_SWIPE = CardSwipeTask()
-TASKS: Dict[str, Task] = {task.name: task for task in (CARD_SWIPE,)}
+KEY_LOCK = KeyLockTask()
+TASKS: Dict[str, Task] = {task.name: task for task in (CARD_SWIPE, KEY_LOCK)}
 
 
 def get_task(name: str) -> Task:

@@ -141,6 +141,29 @@ class Task(abc.ABC):
         Needed only when `straight_phases()` is not empty."""
         raise NotImplementedError(f"task {self.name!r}: straight_phases() names phases but straight_path is missing")
 
+    def scenario_for_variant(self, scenario, variant: str):
+        """The scenario a station for `variant` (a condition's `direction`) is built from; by default `scenario`
+        itself (the card's variants differ only in their anchors; the key-lock task's name a key and a lock)."""
+        return scenario
+
+    def move_durations(self, scenario):
+        """Seconds per phase and "back" (attributes named after the phases): the sequencer's and the
+        calibration's. By default the scenario's sequencer.move_duration."""
+        return scenario.sequencer.move_duration
+
+    def make_control_plant(self, scenario) -> Optional[MultibodyPlant]:
+        """The controller's model of the arm and what it holds; None: station.build's (the card as one body)."""
+        return None
+
+    def exclude_collisions(self, plant: MultibodyPlant, scene_graph, models: TaskModels) -> None:
+        """Collision filters within the task's fixtures, after Finalize (the robot and its object are the
+        station's). None by default."""
+
+    def calibration_moves(self, station, rng: np.random.Generator, count: int):
+        """`count` (destination, duration, straight) mid-air moves of this task's own kinds, the first one's
+        destination the calibration's start (detection/calibration.py); None: the card's moves."""
+        return None
+
     def start_configuration(self, station, phases, variant: str, anchors: Anchors) -> np.ndarray:
         """Where a sequence of `phases` starts (joint angles); by default the first anchor of its first phase."""
         return np.array(anchors.phases[phases[0]][0], dtype=float)
