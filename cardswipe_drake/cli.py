@@ -75,8 +75,11 @@ def _keep_serving(args, meshcat) -> None:
 
 
 def _load(args):
-    from cardswipe_drake.scenario import load_scenario
-    scenario = load_scenario(args.scenario, args.overrides)
+    from cardswipe_drake.scenario import load_scenario, packaged_scenario_path
+    path = args.scenario
+    if path is None and getattr(args, "task", None) == "key-lock":  # the task's own packaged scenario
+        path = packaged_scenario_path("key_lock_scenario.yaml")
+    scenario = load_scenario(path, args.overrides)
     if getattr(args, "task", None) and args.task != scenario.task:
         scenario = _with_task(scenario, args.task)
     return scenario

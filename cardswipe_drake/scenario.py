@@ -248,6 +248,11 @@ def with_station(scenario: Scenario, **settings) -> Scenario:
     return dc.replace(scenario, station=dc.replace(scenario.station, **settings))
 
 
+def packaged_scenario_path(name: str) -> Path:
+    """A scenario file shipped in the package (e.g. key_lock_scenario.yaml, the key-lock task's)."""
+    return Path(str(importlib.resources.files("cardswipe_drake") / name))
+
+
 def default_scenario_path() -> Path:
     return Path(str(importlib.resources.files("cardswipe_drake") / "default_scenario.yaml"))
 

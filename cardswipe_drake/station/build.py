@@ -223,8 +223,11 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     builder.ExportOutput(moves.GetOutputPort("move_status"), "move_status")
     if contacts is not None:
         builder.ExportOutput(contacts.GetOutputPort("contact_stats"), "contact_stats")
-    if damage.system.HasOutputPort("damage"):  # the card task's detail: bends, the gap, penetrations
-        builder.ExportOutput(damage.system.GetOutputPort("damage"), "damage")
+    if damage.system.HasOutputPort("damage"):
+        # The card task's detail (bends, the gap, penetrations) is `damage`, which the runs read as such; another
+        # task's (the key's twist and bends, the locked plug's torque) is `task_damage`.
+        builder.ExportOutput(damage.system.GetOutputPort("damage"),
+                             "damage" if isinstance(models, CardSwipeModels) else "task_damage")
     builder.ExportOutput(damage.damaged, "damaged")
     builder.ExportOutput(damage.damage_reason, "damage_reason")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
