@@ -10,10 +10,12 @@ import pytest
 
 from cardswipe_drake.cli import main
 from cardswipe_drake.runs.simulation import make_simulator
+from cardswipe_drake.experiments.report import wilson_interval
 from cardswipe_drake.scenario import ScenarioError, apply_override, load_scenario, scenario_from_yaml, scenario_to_yaml
 from cardswipe_drake.station.build import build_station
 from cardswipe_drake.tasks import KEY_LOCK, get_task
 from cardswipe_drake.tasks.key_lock.conditions import FITS, KEY_LOCK_CONDITIONS
+from cardswipe_drake.tasks.key_lock.report import learned_table
 from cardswipe_drake.tasks.key_lock.task import key_lock_config
 from cardswipe_drake.world.key_lock_config import KeyLockConfig
 
@@ -109,3 +111,15 @@ def test_a_short_real_run_learns(tmp_path, capsys):
     successes = [r["success"] in ("1", "True") for r in rows]
     assert len(successes) == 8
     assert sum(successes[4:]) > sum(successes[:4]), successes
+
+
+def test_the_learned_table_decides_a_pair_from_the_locks_feedback_only():
+    # Rows as report.condition_rows makes them from a store (fixed counts, not a run's output).
+    def row(variant, successes, trials):
+        return dict(experiment="association", variant=variant, successes=successes, trials=trials,
+                    ci95=wilson_interval(successes, trials))
+    table = learned_table([row("key_a@lock_1", 40, 50), row("key_b@lock_1", 0, 50), row("key_c@lock_2", 0, 5)])
+    assert table[("key_a", "lock_1")]["learned"] == "opens" and table[("key_a", "lock_1")]["fits"]
+    assert table[("key_b", "lock_1")]["learned"] == "does not open" and not table[("key_b", "lock_1")]["fits"]
+    # Five failures are not enough to say a key does not open a lock (Wilson upper end 0.43).
+    assert table[("key_c", "lock_2")]["learned"] == "unknown"

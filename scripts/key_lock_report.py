@@ -1,0 +1,36 @@
+"""The key-lock task's report (tasks/key_lock/report.py) from a run folder's trials.sqlite, into --out.
+
+    python scripts/key_lock_report.py runs/key-lock --out docs/key_lock
+"""
+
+import argparse
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from cardswipe_drake.experiments.records import TrialStore
+from cardswipe_drake.tasks.key_lock.report import write_key_lock_report
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("run_dir")
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--note", default="", help="a line under the title (e.g. the run's command)")
+    args = parser.parse_args()
+    source = Path(args.run_dir) / "trials.sqlite"
+    if not source.is_file():
+        print(f"run_dir: {source} is not a file", file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory() as copy:  # a copy: the run may still be writing
+        for suffix in ("", "-wal", "-shm"):  # the write-ahead log holds the latest trials
+            if Path(f"{source}{suffix}").is_file():
+                shutil.copy(f"{source}{suffix}", Path(copy) / f"trials.sqlite{suffix}")
+        with TrialStore.open_folder(copy) as store:
+            print(write_key_lock_report(store, args.out, note=args.note))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
