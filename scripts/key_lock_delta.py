@@ -11,7 +11,13 @@ The rule: the passing range is the deltas that pass every must-pass move and sto
 middle on a log scale (the geometric mean of its ends), so the margin against a false stop of a good key is the
 same factor as against a missed bad one.
 
-    python scripts/key_lock_delta.py            # about 40 s (calibration 5000 samples, 9 scripted moves)
+With --closed-loop the detector sits in the station (as in the runs) and a must-stop move counts as stopped
+only when the detector stopped it before the key damage monitor flagged anything: the open-loop test above says
+whether the residual ever leaves the cells, not whether it does so in time (a coarse delta fires late, when a
+wrong-key turn may already have twisted the blade past its rating).
+
+    python scripts/key_lock_delta.py                 # about 40 s (calibration 5000 samples, 9 scripted moves)
+    python scripts/key_lock_delta.py --closed-loop   # the same moves once per delta, with the detector in the loop
     python scripts/key_lock_delta.py --json
 """
 
@@ -38,7 +44,7 @@ MUST_STOP = {"insert at the face (3 mm across)": ("key_a", InsertTurn(FULL, 0.0,
              "half inserted, turn": ("key_a", InsertTurn(FULL / 2, 90.0), "turn")}
 
 
-DELTAS = np.round(np.geomspace(0.01, 2.0, 24), 3)
+DELTAS = np.round(np.geomspace(0.01, 2.0, 24), 3)  # log-spaced, 0.01 to 2
 
 
 def phase_torques(station, request):
@@ -55,6 +61,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--samples", type=int, default=5000)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--closed-loop", action="store_true", help="the detector in the station (see above)")
     args = parser.parse_args()
     scenario = load_key_lock_scenario("scenarios/key-lock.yaml")
     d = scenario.base.detector
@@ -72,14 +79,26 @@ def main():
         return bool(len(torques)) and bool(np.any(models[delta].classify(torques)))
 
     rows = []
-    for name, (key, request) in MUST_PASS.items():
+    if args.closed_loop:
+        for name, (key, request) in MUST_PASS.items():
+            outcome = [run_insert_turn(build_key_lock_station(with_held_key(scenario, key), detector=models[x]),
+                                       request) for x in DELTAS]
+            rows.append(dict(move=name, kind="must pass", fires=[not (r["success"] and not r["constrained"])
+                                                                 for r in outcome]))
+        for name, (key, request, phase) in MUST_STOP.items():
+            outcome = [run_insert_turn(build_key_lock_station(with_held_key(scenario, key), detector=models[x]),
+                                       request) for x in DELTAS]
+            rows.append(dict(move=name, kind=f"must stop ({phase}) before damage", fires=[
+                r[f"{phase}_stopped"] and not r["damaged"] for r in outcome]))
+    for name, (key, request) in ({} if args.closed_loop else MUST_PASS).items():
         tau = phase_torques(station(key), request)
         rows.append(dict(move=name, kind="must pass", fires=[fires(tau["insert"], x) or fires(tau["turn"], x)
                                                               for x in DELTAS]))
-    for name, (key, request, phase) in MUST_STOP.items():
+    for name, (key, request, phase) in ({} if args.closed_loop else MUST_STOP).items():
         tau = phase_torques(station(key), request)
         rows.append(dict(move=name, kind=f"must stop ({phase})", fires=[fires(tau[phase], x) for x in DELTAS]))
     good = [i for i in range(len(DELTAS)) if all(r["fires"][i] != (r["kind"] == "must pass") for r in rows)]
+    # The range is the contiguous run of good deltas (a gap would mean the grid is too coarse to say).
     ends = (float(DELTAS[good[0]]), float(DELTAS[good[-1]])) if good else None
     result = dict(deltas=DELTAS.tolist(), rows=rows, passing_range=ends, samples=args.samples,
                   chosen=round(math.sqrt(ends[0] * ends[1]), 3) if ends else None)
