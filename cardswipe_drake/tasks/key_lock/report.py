@@ -66,11 +66,13 @@ def _fmt_ci(ci) -> str:
     return f"[{ci[0]:.2f}, {ci[1]:.2f}]"
 
 
-def write_key_lock_report(store: TrialStore, out_dir, note: str = "") -> Path:
-    """report.md, learning_curves.png (and association_curves.png) in out_dir."""
+def write_key_lock_report(stores, out_dir, note: str = "") -> Path:
+    """report.md, learning_curves.png (and association_curves.png) in out_dir, from one TrialStore or several
+    (their conditions side by side; a condition held by two stores is listed twice)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows = condition_rows(store)
+    stores = [stores] if isinstance(stores, TrialStore) else list(stores)
+    rows = [row for store in stores for row in condition_rows(store)]
     lines = ["# Key into a lock and turn it (issue 13): results", ""]
     if note:
         lines += [note, ""]
