@@ -23,8 +23,10 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-from cardswipe_drake.scenario_fields import (FIELD_SPECS, FieldError, check_fields, check_value, describe_keys,
-                                            is_section, section_field_names)
+from cardswipe_drake.scenario_fields import (FIELD_SPECS, TASK_SECTIONS, FieldError, check_fields, check_value,
+                                             describe_keys, is_section, section_field_names)
+from cardswipe_drake.world.key_lock_config import KeyLockConfig, KeyLockConfigError, check_key_lock_yaml
+from cardswipe_drake.world.key_lock_config import validate as validate_key_lock
 
 CARD_THICKNESS_ISO = 0.76e-3
 # ISO/IEC 7811: track 2's centre line 5.664 + 1.5 * 2.794 mm above the card's bottom edge; the head sits there.
@@ -268,6 +270,9 @@ class Scenario:
     sequencer: SequencerConfig = dc.field(default_factory=SequencerConfig)
     anchors: AnchorsConfig = dc.field(default_factory=AnchorsConfig)
     station: StationConfig = dc.field(default_factory=StationConfig)
+    # The key-lock task's own tree (world/key_lock_config.py; scenarios/key-lock.yaml): None for the card task, so
+    # a card scenario's YAML (and every run stored from one) is what it was before the key-lock task existed.
+    key_lock: Optional[KeyLockConfig] = None
 
     @property
     def time_step(self) -> float:
@@ -287,6 +292,11 @@ _SECTION_CLASSES = (Scenario, CardConfig, ReaderConfig, ControllerConfig, Sensin
 def with_station(scenario: Scenario, **settings) -> Scenario:
     """A copy of `scenario` whose `station` section has `settings` changed (e.g. sequencer=True)."""
     return dc.replace(scenario, station=dc.replace(scenario.station, **settings))
+
+
+def packaged_scenario_path(name: str) -> Path:
+    """A scenario file shipped in the package (e.g. key_lock_scenario.yaml, the key-lock task's)."""
+    return Path(str(importlib.resources.files("cardswipe_drake") / name))
 
 
 def default_scenario_path() -> Path:
@@ -348,8 +358,16 @@ def scenario_keys() -> List[dict]:
     return describe_keys(load_scenario(), _SECTION_CLASSES, {MultibodyPlantConfig: PLANT_COMMENTS})
 
 
+def _check_task_section(section: str, value, where: str) -> None:
+    """A task's own section (TASK_SECTIONS) through that task's checks: known keys and kinds."""
+    try:
+        check_key_lock_yaml(value, f"{where} ({section})")
+    except KeyLockConfigError as e:
+        raise ScenarioError(f"scenario {where}: {section}: {e}") from None
+
+
 def _check_key_path(parts: List[str]) -> None:
-    node = Scenario()
+    node = Scenario(key_lock=KeyLockConfig())
     for i, part in enumerate(parts):
         names = section_field_names(node)
         if part not in names:
@@ -448,6 +466,9 @@ def _check_tree(data: dict, node, prefix: str, where: str) -> None:
             section = prefix[:-1] or "the scenario"
             raise ScenarioError(f"scenario {where}: unknown key {dotted!r}: {section} has {names}")
         default = getattr(node, key)
+        if dotted in TASK_SECTIONS:
+            _check_task_section(dotted, value, where)
+            continue
         if is_section(default):
             if not isinstance(value, dict):
                 keys = section_field_names(default)
@@ -521,6 +542,11 @@ def validate(s: Scenario) -> None:
         check_fields(s)
     except FieldError as e:
         raise ScenarioError(f"scenario field {e}") from None
+    if s.key_lock is not None:
+        try:
+            validate_key_lock(s.key_lock)
+        except KeyLockConfigError as e:
+            raise ScenarioError(f"scenario field key_lock.{e}") from None
     c = s.card
     _require(c.hydroelastic_modulus > 0 or s.reader.hydroelastic_modulus > 0, "card.hydroelastic_modulus",
              "> 0 unless reader.hydroelastic_modulus > 0 (two rigid bodies make no hydroelastic contact)",
