@@ -341,6 +341,10 @@ def apply_override(scenario: Scenario, override: str) -> Scenario:
         parts = ["plant"] + parts  # an old top-level plant key: it lives in the plant section now
     _check_key_path(parts)
     where = f"--set {override}"
+    if len(parts) == 1 and parts[0] in TASK_SECTIONS:
+        # As for any other section: a whole task section is not one value (a scenario file can hold it).
+        raise ScenarioError(f"scenario {where}: {parts[0]} is a task's section, not a value; set one of its keys, "
+                            f"e.g. --set {parts[0]}.lock.plug_radius=0.007")
     parsed = _parse_yaml(value, where) if value.strip() else None
     nested = parsed
     for part in reversed(parts):

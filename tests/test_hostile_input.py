@@ -11,7 +11,7 @@ import zipfile
 import numpy as np
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from cardswipe_drake import cli
@@ -79,6 +79,7 @@ def key_and_hostile_value(draw):
 
 @settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(key_and_hostile_value())
+@example(("key_lock", "{}"))  # found by this test: a whole task section given as one value was accepted
 def test_every_scenario_key_refuses_hostile_values_with_exit_2_naming_it(case):
     key, value = case
     rc, out, err = run_cli(["scenario", "show", "--set", f"{key}={value}"])
