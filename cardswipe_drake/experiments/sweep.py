@@ -259,6 +259,7 @@ class Engine(Protocol):
 # --- the local engine: a process pool ----------------------------------------------------------------------
 _WORKER_QUEUE = None
 _WORKER_STOP = None
+RECORD_WAIT_S = 60.0  # s a finished unit's records may take to arrive after its result
 
 
 def _init_pool_worker(queue, stop) -> None:
@@ -295,17 +296,37 @@ class LocalEngine:
             return
         context = multiprocessing.get_context("spawn")  # the parent may hold Drake or BLAS threads
         queue, stop = context.Queue(), context.Event()
+        received: dict = {}  # unit key -> trial records received from it
+
+        def handle(message) -> None:
+            kind, key, payload = message
+            if kind == "start":
+                driver.unit_started(key)
+            else:
+                received[tuple(key)] = received.get(tuple(key), 0) + 1
+                driver.trial_done(key, payload)
 
         def drain():
             while True:
                 try:
-                    kind, key, payload = queue.get_nowait()
+                    handle(queue.get_nowait())
                 except queue_module.Empty:
                     return
-                if kind == "start":
-                    driver.unit_started(key)
-                else:
-                    driver.trial_done(key, payload)
+
+        def await_records(timing) -> None:
+            # A worker's queue.put returns before its feeder thread has sent the record, so the unit's result
+            # (another pipe) can arrive first: wait for every record the unit says it ran, or one is lost.
+            key, deadline = (timing["point"], timing["condition"]), time.monotonic() + RECORD_WAIT_S
+            while received.get(key, 0) < timing["trials_run"]:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise SweepError(f"unit {key}: {timing['trials_run']} trials ran but "
+                                     f"{received.get(key, 0)} records arrived within {RECORD_WAIT_S:.0f} s; "
+                                     "the trials delivered so far are saved: rerun with --resume")
+                try:
+                    handle(queue.get(timeout=remaining))
+                except queue_module.Empty:
+                    pass
 
         with ProcessPoolExecutor(min(self.workers, len(units)), mp_context=context,
                                  initializer=_init_pool_worker, initargs=(queue, stop)) as pool:
@@ -317,7 +338,7 @@ class LocalEngine:
                     drain()
                     for future in finished:
                         timing = future.result()
-                        drain()  # the unit's last records are queued before its result
+                        await_records(timing)
                         driver.unit_done(timing)
             except BrokenProcessPool as error:
                 stop.set()
