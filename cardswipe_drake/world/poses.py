@@ -40,24 +40,33 @@ def card_pose_in_world(station, p_R_edge, tilt_deg: float = 0.0) -> RigidTransfo
 def solve_card_pose(station, X_WC: RigidTransform, q_seed, position_tolerance=1e-5,
                     orientation_tolerance=1e-4) -> np.ndarray:
     """The WAM joint angles that put the card frame at X_WC, the closest solution to q_seed."""
+    return solve_frame_pose(station, card_frame(station.plant, station.card), X_WC, q_seed, "the card",
+                            position_tolerance=position_tolerance, orientation_tolerance=orientation_tolerance)
+
+
+def solve_frame_pose(station, frame, X_WF: RigidTransform, q_seed, what: str, joint_weights=None,
+                     position_tolerance=1e-5, orientation_tolerance=1e-4) -> np.ndarray:
+    """The WAM joint angles that put `frame` (of the held object) at X_WF, the closest to q_seed in the
+    `joint_weights`-weighted sense (default: equal); every other position (the card's hinges, the plug) held
+    at 0. Raises IkError naming `what` when no solution is found."""
     plant = station.plant
     context = plant.CreateDefaultContext()
     ik = InverseKinematics(plant, context, with_joint_limits=True)
-    frame_C = card_frame(plant, station.card)
     tol = np.full(3, position_tolerance)
-    ik.AddPositionConstraint(frame_C, np.zeros(3), plant.world_frame(), X_WC.translation() - tol,
-                             X_WC.translation() + tol)
-    ik.AddOrientationConstraint(frame_C, RotationMatrix(), plant.world_frame(), X_WC.rotation(),
+    ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), X_WF.translation() - tol,
+                             X_WF.translation() + tol)
+    ik.AddOrientationConstraint(frame, RotationMatrix(), plant.world_frame(), X_WF.rotation(),
                                 orientation_tolerance)
     q = ik.q()
-    wam_q = _wam_position_indices(station)
+    wam_q = wam_position_indices(station)
     others = [i for i in range(plant.num_positions()) if i not in wam_q]
-    # The card's hinges stay flat; only the arm moves.
+    # The held object's joints stay at rest; only the arm moves.
     for i in others:
         ik.prog().AddBoundingBoxConstraint(0.0, 0.0, q[i])
     seed = np.zeros(plant.num_positions())
     seed[wam_q] = q_seed
-    ik.prog().AddQuadraticErrorCost(np.eye(len(wam_q)), np.asarray(q_seed, dtype=float), q[wam_q])
+    weights = np.eye(len(wam_q)) if joint_weights is None else np.diag(joint_weights)
+    ik.prog().AddQuadraticErrorCost(weights, np.asarray(q_seed, dtype=float), q[wam_q])
     # SNOPT now and then stalls from the seed itself (about 1 in 30 straight inserts' waypoints, measured);
     # restarting it a little off the seed, the same fixed ways every time, keeps the answer deterministic.
     for nudge in _SEED_NUDGES:
@@ -68,7 +77,7 @@ def solve_card_pose(station, X_WC: RigidTransform, q_seed, position_tolerance=1e
         if result.is_success():
             break
     if not result.is_success():
-        raise IkError(f"no WAM configuration puts the card at p_W = {X_WC.translation()} "
+        raise IkError(f"no WAM configuration puts {what} at p_W = {X_WF.translation()} "
                       f"(solver {result.get_solver_id().name()})")
     return result.GetSolution(q)[wam_q]
 
@@ -125,6 +134,6 @@ def straight_edge_path(station, q_from, q_to, duration: float, waypoints: int = 
                                [duration], 0.0, q_from, waypoints=waypoints)
 
 
-def _wam_position_indices(station):
+def wam_position_indices(station):
     plant = station.plant
     return [plant.GetJointByName(f"wam_joint{i}", station.wam).position_start() for i in range(1, 8)]

@@ -26,17 +26,14 @@ from typing import Dict
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.inverse_kinematics import InverseKinematics
-from pydrake.solvers import Solve
 from pydrake.trajectories import PiecewisePolynomial
 
 from cardswipe_drake.station.motion import min_jerk
-from cardswipe_drake.world.poses import IkError
-from cardswipe_drake.world.robot import WAM_HOME, WAM_JOINT_NAMES
+from cardswipe_drake.world.poses import IkError, solve_frame_pose
+from cardswipe_drake.world.robot import WAM_HOME
 
 PHASES = ("start", "insert", "turn")
 STRAIGHT_PHASES = frozenset({"insert", "turn"})
-_SEED_NUDGES = (0.0, 0.02, -0.02, 0.05 * np.array([1, -1, 1, -1, 1, -1, 1]))  # rad, as poses.solve_card_pose
 # The IK's cost on the distance from its seed, per joint: J7 a hundred times cheaper, so that a turn of the key
 # about its own axis (the hand's approach axis, J7's) is a turn of the wrist, as the issue's "rotate the wrist
 # about the blade's axis" says. With equal weights the IK shared a 90 deg turn among J1, J3, J5 and J7, and the
@@ -60,40 +57,14 @@ def key_pose_in_world(station, p_K_tip, turn: float = 0.0) -> RigidTransform:
     return station.lock.X_WK @ RigidTransform(R_KY, np.asarray(p_K_tip, dtype=float))
 
 
-def wam_position_indices(station):
-    return [station.plant.GetJointByName(name, station.wam).position_start() for name in WAM_JOINT_NAMES]
-
-
 def solve_key_pose(station, X_WY: RigidTransform, q_seed, position_tolerance=1e-5,
                    orientation_tolerance=1e-4) -> np.ndarray:
     """The WAM joint angles that put the key frame at X_WY, the closest solution to q_seed; the plug at 0."""
     plant = station.plant
-    context = plant.CreateDefaultContext()
-    ik = InverseKinematics(plant, context, with_joint_limits=True)
     blade = plant.GetBodyByName(station.key.blade_body, station.key.instance).body_frame()
-    X_WB = X_WY @ station.key.X_BladeKey.inverse()
-    tol = np.full(3, position_tolerance)
-    ik.AddPositionConstraint(blade, np.zeros(3), plant.world_frame(), X_WB.translation() - tol,
-                             X_WB.translation() + tol)
-    ik.AddOrientationConstraint(blade, RotationMatrix(), plant.world_frame(), X_WB.rotation(), orientation_tolerance)
-    q = ik.q()
-    wam_q = wam_position_indices(station)
-    for i in range(plant.num_positions()):
-        if i not in wam_q:
-            ik.prog().AddBoundingBoxConstraint(0.0, 0.0, q[i])
-    seed = np.zeros(plant.num_positions())
-    seed[wam_q] = q_seed
-    ik.prog().AddQuadraticErrorCost(np.diag(IK_JOINT_WEIGHTS), np.asarray(q_seed, dtype=float), q[wam_q])
-    for nudge in _SEED_NUDGES:
-        guess = seed.copy()
-        guess[wam_q] += nudge
-        ik.prog().SetInitialGuess(q, guess)
-        result = Solve(ik.prog())
-        if result.is_success():
-            break
-    if not result.is_success():
-        raise IkError(f"no WAM configuration puts the key's tip at p_W = {X_WY.translation()}")
-    return result.GetSolution(q)[wam_q]
+    return solve_frame_pose(station, blade, X_WY @ station.key.X_BladeKey.inverse(), q_seed, "the key's blade",
+                            joint_weights=IK_JOINT_WEIGHTS, position_tolerance=position_tolerance,
+                            orientation_tolerance=orientation_tolerance)
 
 
 def key_tip_in_lock(station, q) -> np.ndarray:

@@ -1,19 +1,8 @@
-"""The key-and-lock task's parameters: one dataclass tree, loaded from YAML with yaml_load_typed.
-
-Stage 1 (issue 13): the task owns its sections (`lock`, `locks`, `target_lock`, `blank`, `keys`, `held_key`,
-`key_damage`, `key_anchors`, `key_moves`); the package's own Scenario (time step, plant, controller, sensing,
-detector, sequencer) is reused as it is. A file such as scenarios/key-lock.yaml holds both: its top-level keys
-that name a Scenario field go to the Scenario (through the package's own loader and checks), the others to
-KeyLockConfig. When the Task interface lands (issue 12 §5), `Scenario.task = "key-lock"` selects this tree and these sections move under it.
-
-Frames (docs/key_lock.md):
-  lock frame K: origin at the centre of the keyway's mouth on the plug's face, z_K out of the face toward the
-    robot, x_K up (toward the pin chambers and the key's cuts), y_K across the keyway. The plug turns about z_K.
-  key frame Y: origin at the middle of the blade's tip, z_Y along the blade toward the bow, x_Y toward the
-    bitting edge, y_Y across the blade's thickness. A key seated in the keyway has R_KY = I and its tip at
-    z_K = -insertion depth; fully inserted, the shoulder touches the face (depth = blade_length).
-
-Units are SI (m, rad, N m, Pa) unless the name says otherwise (_deg, _mm).
+"""The stage-1 loader of the key-and-lock task's files (KeyLockScenario: the package's Scenario plus the task's
+tree). The tree itself, its frames, units, checks and YAML readers live in world/key_lock_config.py (the
+scenario's `key_lock` section); this module re-exports its names for the stage-1 modules. A file such as
+scenarios/key-lock.yaml holds both: its top-level keys that name a Scenario field go to the Scenario (through the
+package's own loader and checks), the others to KeyLockConfig.
 """
 
 
