@@ -25,7 +25,6 @@ from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
-from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain, Saturation, VectorLogSink
 
@@ -35,6 +34,7 @@ from cardswipe_drake.reader.stripe import StripeSpec
 from cardswipe_drake.scenario import Scenario, ScenarioError
 from cardswipe_drake.sequencing.sequencer import KnnSequencer
 from cardswipe_drake.station.inspection import TrialInspector
+from cardswipe_drake.station.controller import add_wam_controller
 from cardswipe_drake.station.monitors import ContactMonitor
 from cardswipe_drake.station.motion import JointMoveSource
 from cardswipe_drake.station.sensing import SIGNAL_PORTS, add_torque_sensing
@@ -128,24 +128,22 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     parts = StationParts(plant=plant, scene_graph=scene_graph, scenario=scenario, wam=robot.wam, hand=robot.hand,
                          models=models)
 
-    # Controller: inverse dynamics of the arm, hand and (rigid) card, tracking the move source.
+    # Controller: inverse dynamics of the arm, hand and (rigid) card, tracking the move source (station.controller).
     control_plant = task.make_control_plant(scenario) or make_control_plant(scenario)
-    k = scenario.controller
-    controller = builder.AddNamedSystem("wam_controller", InverseDynamicsController(
-        control_plant, kp=np.array(k.kp), ki=np.array(k.ki), kd=np.array(k.kd), has_reference_acceleration=True))
+    controller = add_wam_controller(builder, control_plant, scenario.controller)
     wam_state = plant.get_state_output_port(robot.wam)
     # The motors cannot exceed their peak torques (Drake does not clamp plain actuation itself).
     limits = np.array([plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices(robot.wam)])
     motors = builder.AddNamedSystem("wam_torque_limits", Saturation(-limits, limits))
-    builder.Connect(controller.get_output_port_control(), motors.get_input_port())
+    builder.Connect(controller.torque, motors.get_input_port())
     commanded = motors.get_output_port()
     builder.Connect(commanded, plant.get_actuation_input_port(robot.wam))
-    builder.Connect(wam_state, controller.get_input_port_estimated_state())
+    builder.Connect(wam_state, controller.estimated_state)
     q0 = np.array(WAM_HOME if q_initial is None else q_initial, dtype=float)
     moves = builder.AddNamedSystem("move_source", JointMoveSource(q0, period=scenario.time_step))
     builder.Connect(wam_state, moves.GetInputPort("measured_state"))
-    builder.Connect(moves.GetOutputPort("desired_state"), controller.get_input_port_desired_state())
-    builder.Connect(moves.GetOutputPort("desired_acceleration"), controller.get_input_port_desired_acceleration())
+    builder.Connect(moves.GetOutputPort("desired_state"), controller.desired_state)
+    builder.Connect(moves.GetOutputPort("desired_acceleration"), controller.desired_acceleration)
 
     # Sensing: the torque the WAM reports, the torque its model expects, their difference.
     torques = add_torque_sensing(builder, control_plant, commanded, wam_state,
