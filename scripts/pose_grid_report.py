@@ -19,6 +19,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from cardswipe_drake.experiments.first_read import (censored_geometric_rate, chance_homogeneity,  # noqa: E402
+                                                     goal_probability)
 from cardswipe_drake.experiments.report import wilson_interval  # noqa: E402
 
 GOAL_POINTS = 40.0
@@ -67,6 +69,7 @@ def main() -> int:
     parser.add_argument("csv", nargs="+", help="sweep_trials.csv exports (trials met twice must agree)")
     parser.add_argument("--markdown", help="write the table here")
     parser.add_argument("--figure", help="write the map here (PNG)")
+    parser.add_argument("--stats", help="write the is-it-the-pose statistics here (markdown; experiments/first_read.py)")
     args = parser.parse_args()
     missing = [path for path in args.csv if not Path(path).is_file()]
     if missing:
@@ -116,7 +119,40 @@ def main() -> int:
         Path(args.markdown).write_text(text + "\n")
     if args.figure:
         _figure(order, poses, cells, args.figure)
+    if args.stats:
+        stats = _stats(units, order)
+        print("\n" + stats)
+        Path(args.stats).write_text(stats + "\n")
     return 0
+
+
+def _stats(units, order, seed: int = 0) -> str:
+    """Per direction: one chance rate at every pose? the learning runs' first-read rate; the goal's odds."""
+    rng = np.random.default_rng(seed)
+    lines = ["| direction | no learning: one rate at all poses? (Monte Carlo chi-square) | first read in the learning "
+             "runs, per trial (geometric ML, censored) | after the first read, pooled | poses meeting the goal: "
+             "observed / expected if every pose had the same rates | P(goal at a pose) at 60 / 100 / 200 trials |",
+             "|---|---|---|---|---|---|"]
+    for name, learning_key, random_key in DIRECTIONS:
+        pairs = [(summarize(units[label][learning_key]), summarize(units[label][random_key])) for label in order
+                 if learning_key in units[label] and random_key in units[label]]
+        if not pairs:
+            continue
+        homogeneity = chance_homogeneity([r["reads"] for _, r in pairs], [r["n"] for _, r in pairs], rng)
+        first_rate = censored_geometric_rate([l["first"] for l, _ in pairs], [l["n"] for l, _ in pairs])
+        after = sum(l["after"][0] for l, _ in pairs) / max(sum(l["after"][1] for l, _ in pairs), 1)
+        p = homogeneity["pooled_rate"]
+        n_learn = int(np.median([l["n"] for l, _ in pairs]))
+        n_rand = int(np.median([r["n"] for _, r in pairs]))
+        expected = sum(goal_probability(p, after, l["n"], r["n"], rng) for l, r in pairs)
+        observed = sum(1 for l, r in pairs if 100.0 * (l["reads"] / l["n"] - r["reads"] / r["n"]) >= GOAL_POINTS
+                       and l["damaged"] == 0 and r["damaged"] == 0)
+        odds = " / ".join(f"{goal_probability(p, after, n, max(n_rand, n // 2), rng):.2f}" for n in (60, 100, 200))
+        lines.append(f"| {name} | pooled {100 * p:.1f}%, chi-square {homogeneity['chi_square']:.1f} on "
+                     f"{len(pairs) - 1} df, p = {homogeneity['p_value']:.2f} | {100 * first_rate:.1f}% | "
+                     f"{100 * after:.0f}% | {observed} / {expected:.1f} of {len(pairs)} (learning {n_learn}, "
+                     f"no learning {n_rand} trials) | {odds} |")
+    return "\n".join(lines)
 
 
 def _figure(order, poses, cells, out):

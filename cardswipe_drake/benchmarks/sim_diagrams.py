@@ -21,9 +21,9 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
-from pydrake.systems.controllers import InverseDynamics, InverseDynamicsController
+from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import (Adder, Demultiplexer, LogVectorOutput, MatrixGain, Multiplexer, Saturation,
+from pydrake.systems.primitives import (Demultiplexer, LogVectorOutput, MatrixGain, Saturation,
                                         TrajectorySource)
 
 import cardswipe_drake.world.card as card_module
@@ -34,6 +34,7 @@ from cardswipe_drake.runs.simulation import SimulationDiverged
 from cardswipe_drake.scenario import Scenario, apply_override, with_station
 from cardswipe_drake.station.build import (add_models, build_station, exclude_robot_object_collisions,
                                            hold_object_joints, make_control_plant)
+from cardswipe_drake.station.controller import add_wam_controller
 from cardswipe_drake.station.monitors import ContactMonitor
 from cardswipe_drake.station.motion import JointMoveSource
 from cardswipe_drake.station.sensing import add_torque_sensing
@@ -50,7 +51,7 @@ class Variant:
     board_collision: bool = True
     card_resolution_hint: Optional[float] = None  # m; world/card.py uses 1.0
     reader_resolution_hint: Optional[float] = None  # m; world/workcell.py uses 1.0
-    controller: str = "idc_euler"
+    controller: str = "station"  # station.controller's; or "idc_euler" / "idc_rk3": the InverseDynamicsController
     changes_card_layout: bool = False  # run the Euler-Bernoulli check
     note: str = ""
 
@@ -79,18 +80,18 @@ VARIANTS = (
     Variant("sap_near_rigid_threshold=0", ("sap_near_rigid_threshold=0",)),
     Variant("sap_near_rigid_threshold=0.1", ("sap_near_rigid_threshold=0.1",)),
     Variant("no board collision", board_collision=False, note="the board is 9 mm behind the slot floor"),
-    Variant("controller RK3 (Simulator default)", controller="idc_rk3"),
-    Variant("controller discrete PD (no state)", controller="discrete_pd",
-            note="InverseDynamics + C++ gains: the diagram has no continuous state"),
+    Variant("controller IDC + Euler (before)", controller="idc_euler",
+            note="the InverseDynamicsController: its unused integral is continuous state (main before this)"),
+    Variant("controller IDC + RK3 (Simulator default)", controller="idc_rk3"),
     Variant("approximation=lagged", ("discrete_contact_approximation=lagged",)),
     Variant("approximation=similar", ("discrete_contact_approximation=similar",)),
     Variant("point contact", ("contact_model=point",), note="not hydroelastic"),
-    Variant("combined: discrete PD + unsampled ports + no board", ("plant.use_sampled_output_ports=false",),
-            controller="discrete_pd", board_collision=False, note="the three physics-neutral changes"),
+    Variant("combined: unsampled ports + no board", ("plant.use_sampled_output_ports=false",),
+            board_collision=False, note="with the station's discrete controller: the three physics-neutral changes"),
 )
-FREE_VARIANTS = ("default", "length_elements_per_side=0", "controller discrete PD (no state)",
-                 "controller RK3 (Simulator default)", "use_sampled_output_ports=false",
-                 "combined: discrete PD + unsampled ports + no board")
+FREE_VARIANTS = ("default", "length_elements_per_side=0", "controller IDC + Euler (before)",
+                 "controller IDC + RK3 (Simulator default)", "use_sampled_output_ports=false",
+                 "combined: unsampled ports + no board")
 
 
 # --------------------------------------------------------------------------------------------- building
@@ -112,7 +113,7 @@ class BenchDiagram:
 
     @property
     def has_continuous_state(self) -> bool:
-        return self.variant.controller != "discrete_pd"
+        return self.variant.controller != "station"
 
 
 def variant_scenario(base: Scenario, variant: Variant, free: bool) -> Scenario:
@@ -161,29 +162,8 @@ def _add_controller(builder, scenario: Scenario, control_plant, variant: Variant
             control_plant, kp=np.array(k.kp), ki=np.array(k.ki), kd=np.array(k.kd), has_reference_acceleration=True))
         return (idc.get_input_port_estimated_state(), idc.get_input_port_desired_state(),
                 idc.get_input_port_desired_acceleration(), idc.get_output_port_control())
-    if any(k.ki):
-        raise ValueError("controller discrete_pd: expected controller.ki all zero (it has no integral state)")
-    # vd_cmd = vd_d + kp (q_d - q) + kd (v_d - v): what the InverseDynamicsController computes when ki = 0.
-    n = len(k.kp)
-    kp, kd = np.diag(k.kp), np.diag(k.kd)
-    states = builder.AddNamedSystem("pd_states", Multiplexer([2 * n, 2 * n]))
-    pd = builder.AddNamedSystem("pd_gains", MatrixGain(np.hstack([kp, kd, -kp, -kd])))
-    add = builder.AddNamedSystem("pd_plus_reference", Adder(2, n))
-    inverse = builder.AddNamedSystem("wam_controller", InverseDynamics(control_plant))
-    builder.Connect(states.get_output_port(), pd.get_input_port())
-    builder.Connect(pd.get_output_port(), add.get_input_port(0))
-    builder.Connect(add.get_output_port(), inverse.get_input_port_desired_acceleration())
-    estimated = _fan_out(builder, "estimated_state", 2 * n, [states.get_input_port(1),
-                                                              inverse.get_input_port_estimated_state()])
-    return estimated, states.get_input_port(0), add.get_input_port(1), inverse.get_output_port()
-
-
-def _fan_out(builder, name, size, inputs):
-    """One input port feeding several: a unit MatrixGain (C++, direct feedthrough)."""
-    gain = builder.AddNamedSystem(name, MatrixGain(np.eye(size)))
-    for port in inputs:
-        builder.Connect(gain.get_output_port(), port)
-    return gain.get_input_port()
+    controller = add_wam_controller(builder, control_plant, k)
+    return controller.estimated_state, controller.desired_state, controller.desired_acceleration, controller.torque
 
 
 PYTHON_SYSTEMS = ("move_source", "contact_monitor", "damage_monitor", "reader", "detector")

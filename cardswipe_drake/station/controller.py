@@ -8,7 +8,7 @@ planned acceleration, fed through Drake's InverseDynamics:
 which is what Drake's InverseDynamicsController computes, built here from the same C++ pieces without its
 PidController. The PidController carries the integral of the error as continuous state even when ki = 0; that one
 unused state made the whole diagram continuous, so the Simulator had to run an integrator beside the plant's 2 ms
-step (about 7 % of a station step: benchmarks/sim_diagrams "controller discrete PD"). Without it the diagram is
+step (about 7 % of a station step: benchmarks/sim_diagrams "controller IDC + Euler (before)"). Without it the diagram is
 purely discrete. The arithmetic is the PidController's own (the error as q_d + (-q), then kp e_q + kd e_v), so the
 torques agree with the InverseDynamicsController's to the last bit (tests/test_controller.py).
 A nonzero `ki` keeps the InverseDynamicsController, integral and all.
