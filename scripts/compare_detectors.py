@@ -17,9 +17,8 @@ Every detector is judged on the SAME simulated runs, recorded once (and cached w
                calibration moves).
 The detectors classify the logged 500 Hz torques offline. `in_diagram` then reruns every case with the
 scenario's default detector wired into the station, where a firing stops the move, and reports whether its
-first firing is the first sample `BackgroundModel.classify` flags offline. With --sample-mid-period every
-station of the run holds the reported torques half a period after the 500 Hz events (the sensing fix proposed
-in detector_results.md, see sampling_mid_period); without it, the package's sampling as it is.
+first firing is the first sample `BackgroundModel.classify` flags offline. The torques are sampled as the
+package samples them: half a period after the 500 Hz events (station/sensing.py says why).
 
 Detectors:
   pca-grid   the paper's §IV model, BackgroundModel(delta, components) on "measured" or "residual" torque;
@@ -29,7 +28,6 @@ Detectors:
 
     python scripts/compare_detectors.py --cache runs.npz --markdown out.md --json out.json   # n = 37790, ~2 min
     python scripts/compare_detectors.py --n 8000 --held-out 2x4000 --quick --no-in-diagram    # ~30 s
-    python scripts/compare_detectors.py --sample-mid-period ...  # with the proposed sensing fix
     python scripts/compare_detectors.py --as-planned ...   # Cartesian trajectories as the package plans them
 The default detector (swept over n and calibrations, run in the diagram) is the scenario's DetectorConfig;
 choose another with --set detector.delta=... --set detector.signal=... --set detector.components=...
@@ -42,7 +40,6 @@ comparison_report.py.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses as dc
 import json
 import sys
@@ -58,7 +55,7 @@ from cardswipe_drake.detection.comparison_report import (COMPONENTS, FREE_SPACE_
                                                          headline_specs, machine_description, report_markdown,
                                                          robustness, sweep_specs)
 from cardswipe_drake.detection.comparison_runs import (in_diagram, in_diagram_free_space, load_dataset,
-                                                       options_meta, sampling_mid_period, save_dataset, simulate)
+                                                       options_meta, save_dataset, simulate)
 from cardswipe_drake.scenario import load_scenario
 
 
@@ -82,8 +79,6 @@ def main(argv=None) -> int:
     parser.add_argument("--as-planned", action="store_true",
                         help="the package's Cartesian trajectories as planned (non-zero acceleration at rest)")
     parser.add_argument("--no-in-diagram", action="store_true", help="skip the in-diagram reruns")
-    parser.add_argument("--sample-mid-period", action="store_true",
-                        help="the proposed sensing fix: hold the reported torques half a period after the events")
     parser.add_argument("--cache", help="npz of the simulated runs: reused when the options match")
     parser.add_argument("--markdown", help="write the tables here")
     parser.add_argument("--json", help="write every score here")
@@ -94,8 +89,7 @@ def main(argv=None) -> int:
     if any(seed == load_scenario(overrides=args.set).seed for seed, _ in args.held_out):
         parser.error("--held-out: a held-out seed equals the calibration seed")
 
-    with sampling_mid_period() if args.sample_mid_period else contextlib.nullcontext():
-        return _run(args, argv)
+    return _run(args, argv)
 
 
 def _run(args, argv) -> int:
@@ -104,7 +98,6 @@ def _run(args, argv) -> int:
     cases = default_cases(args.quick)
     resting_ends = not args.as_planned
     meta = options_meta(args.n, args.held_out, cases, resting_ends, scenario)
-    meta["sample_mid_period"] = args.sample_mid_period
     data = load_dataset(args.cache, meta, cases) if args.cache else None
     if data is None:
         print("simulating ...", flush=True)

@@ -3,15 +3,13 @@
 simulation."""
 
 import numpy as np
-import pytest
 from pydrake.trajectories import PiecewisePolynomial
 
-import cardswipe_drake.station.sensing as sensing
 from cardswipe_drake.detection.comparison import (CaseScore, Case, DetectorSpec, FreeSpace, Score, Trace,
                                                   evaluate)
 from cardswipe_drake.detection.comparison_report import (
     PAPER, ROBUSTNESS_N, headline_specs, in_diagram_table, report_markdown, robustness, summary_table)
-from cardswipe_drake.detection.comparison_runs import (Dataset, load_dataset, sampling_mid_period, save_dataset,
+from cardswipe_drake.detection.comparison_runs import (Dataset, load_dataset, save_dataset,
                                                        with_resting_ends)
 
 STEP = 0.002
@@ -123,10 +121,3 @@ def test_resting_ends_hold_the_ends_still_and_keep_the_motion_between():
     for t in (0.5, 10.0):
         assert np.allclose(held.EvalDerivative(t, 1), 0.0) and np.allclose(held.EvalDerivative(t, 2), 0.0)
     assert np.allclose(held.value(1.7), spline.value(1.7))
-
-
-def test_mid_period_sampling_offsets_the_holds_by_half_a_period_and_restores_them():
-    original = sensing.ZeroOrderHold
-    with sampling_mid_period():
-        assert sensing.ZeroOrderHold(0.002, 7, offset_sec=0.0).offset() == pytest.approx(0.001)
-    assert sensing.ZeroOrderHold is original

@@ -160,8 +160,7 @@ def report_markdown(data: Dataset, headline: List[Score], sweep: List[Score], n_
            f"Calibration: n = {n} samples (seed {data.calibration.seed}); held-out free space (same kind of moves, "
            f"other seeds): {held} samples; Cartesian trajectories "
            + ("with resting ends (see the note)" if data.meta["resting_ends"] else "as planned by the package")
-           + "; reported torques " + ("held half a period after the 500 Hz events (the proposed sensing fix)."
-                                      if data.meta.get("sample_mid_period") else "sampled as the package does."), ""]
+           + "; reported torques sampled as the package does (half a period after the 500 Hz events).", ""]
     out += ["### Detectors on the same runs", "", summary_table(headline), ""]
     headers, rows = case_table(headline)
     for trace, row in zip(data.traces, rows):

@@ -9,7 +9,6 @@ station, where a firing stops the move.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses as dc
 import json
 import os
@@ -19,7 +18,6 @@ from typing import List, Optional, Sequence
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
-import cardswipe_drake.station.sensing as sensing
 from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.detection.calibration import PAUSE, calibration_moves, record_free_space, start_move
 from cardswipe_drake.detection.comparison import Case, DetectorSpec, FreeSpace, Trace, score_case
@@ -90,31 +88,6 @@ def _plan_of(case: Case, station, resting_ends: bool):
         return made.q_initial, made, made.duration
     q_initial, moves = made
     return q_initial, moves, SETTLE_TIME + sum(d for _, d in moves) + 0.3
-
-
-@contextlib.contextmanager
-def sampling_mid_period():
-    """While active, the stations built sample the reported torques half a period after the 500 Hz events
-    (sensing's ZeroOrderHolds get offset_sec = period / 2): the fix proposed in detector_results.md, tried
-    here without touching the package.
-
-    Why: at the update events of t_k the discrete MultibodyPlant has already stepped to x_{k+1} (other systems'
-    updates see its new state) while JointMoveSource still shows its desired sample of t_k. A hold sampling at
-    t_k records controller(x_{k+1}, desired_k): a torque no one commands, off the commanded one by
-    M(q) (kp dq_d + kd dv_d) -- up to 6.5 N m on J2 during the calibration moves. Half a period later both have
-    stepped, and the hold records controller(x_{k+1}, desired_{k+1}), the torque applied over the next step."""
-    if not hasattr(sensing, "ZeroOrderHold"):
-        raise RuntimeError("cardswipe_drake.station.sensing no longer samples with ZeroOrderHold: update sampling_mid_period")
-    original = sensing.ZeroOrderHold
-
-    def hold_mid_period(period_sec, vector_size, offset_sec=0.0):
-        return original(period_sec, vector_size, offset_sec=offset_sec + period_sec / 2)
-
-    sensing.ZeroOrderHold = hold_mid_period
-    try:
-        yield
-    finally:
-        sensing.ZeroOrderHold = original
 
 
 def _station(scenario: Scenario, model: Optional[BackgroundModel]):
