@@ -24,6 +24,9 @@ from cardswipe_drake.experiments.first_read import (censored_geometric_rate, cha
 from cardswipe_drake.experiments.report import wilson_interval  # noqa: E402
 
 GOAL_POINTS = 40.0
+# The paper's Exp. 2 (Fig. 9): without learning 5 (top-down) and 10 (bottom-up) reads in 100; with learning 85 and 96
+# in 100, a lower bound on its rate after the first read (the paper does not report that one).
+PAPER_RATES = {"top-down": (0.05, 0.85), "bottom-up": (0.10, 0.96)}
 DIRECTIONS = (("top-down", "exp2/top-down", "exp2/top-down-no-learning"),
               ("bottom-up", "exp2/bottom-up", "exp2/bottom-up-no-learning"))
 
@@ -131,8 +134,9 @@ def _stats(units, order, seed: int = 0) -> str:
     rng = np.random.default_rng(seed)
     lines = ["| direction | no learning: one rate at all poses? (Monte Carlo chi-square) | first read in the learning "
              "runs, per trial (geometric ML, censored) | after the first read, pooled | poses meeting the goal: "
-             "observed / expected if every pose had the same rates | P(goal at a pose) at 60 / 100 / 200 trials |",
-             "|---|---|---|---|---|---|"]
+             "observed / expected if every pose had the same rates | P(goal at a pose) at 60 / 100 / 200 trials | "
+             "the same at the paper's rates: P(goal at a pose), P(at all 9) at 60 trials |",
+             "|---|---|---|---|---|---|---|"]
     for name, learning_key, random_key in DIRECTIONS:
         pairs = [(summarize(units[label][learning_key]), summarize(units[label][random_key])) for label in order
                  if learning_key in units[label] and random_key in units[label]]
@@ -148,10 +152,13 @@ def _stats(units, order, seed: int = 0) -> str:
         observed = sum(1 for l, r in pairs if 100.0 * (l["reads"] / l["n"] - r["reads"] / r["n"]) >= GOAL_POINTS
                        and l["damaged"] == 0 and r["damaged"] == 0)
         odds = " / ".join(f"{goal_probability(p, after, n, max(n_rand, n // 2), rng):.2f}" for n in (60, 100, 200))
+        paper_chance, paper_after = PAPER_RATES[name]
+        paper = goal_probability(paper_chance, paper_after, 60, 60, rng)
         lines.append(f"| {name} | pooled {100 * p:.1f}%, chi-square {homogeneity['chi_square']:.1f} on "
                      f"{len(pairs) - 1} df, p = {homogeneity['p_value']:.2f} | {100 * first_rate:.1f}% | "
                      f"{100 * after:.0f}% | {observed} / {expected:.1f} of {len(pairs)} (learning {n_learn}, "
-                     f"no learning {n_rand} trials) | {odds} |")
+                     f"no learning {n_rand} trials) | {odds} | chance {100 * paper_chance:.0f}%, after "
+                     f"{100 * paper_after:.0f}%: {paper:.2f}, {paper ** len(pairs):.2f} |")
     return "\n".join(lines)
 
 
