@@ -5,6 +5,8 @@ experimenter placed at each anchor, Fig. 5) and a yaw-free "seated" orientation:
 the slot, its height out of the slot, its stripe facing the reading head.
 """
 
+import weakref
+
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
@@ -16,6 +18,22 @@ from cardswipe_drake.world.card import card_frame
 
 
 _SEED_NUDGES = (0.0, 0.02, -0.02, 0.05 * np.array([1, -1, 1, -1, 1, -1, 1]))  # rad, added to the arm's seed
+
+
+# One scratch context per plant for the IK solves, and one for the edge kinematics, made on first use instead of
+# per call (a trial solves ~250 waypoints; CreateDefaultContext was ~10 % of that). InverseKinematics writes every
+# position into its context before each evaluation, so what a previous solve left there cannot change a result;
+# the edge context only ever has the WAM's positions written, so its other positions stay at their defaults.
+_IK_CONTEXTS = weakref.WeakKeyDictionary()
+_EDGE_CONTEXTS = weakref.WeakKeyDictionary()
+_WAM_INDICES = weakref.WeakKeyDictionary()
+
+
+def _scratch_context(contexts, plant):
+    context = contexts.get(plant)
+    if context is None:
+        context = contexts[plant] = plant.CreateDefaultContext()
+    return context
 
 
 class IkError(RuntimeError):
@@ -50,16 +68,14 @@ def solve_frame_pose(station, frame, X_WF: RigidTransform, q_seed, what: str, jo
     `joint_weights`-weighted sense (default: equal); every other position (the card's hinges, the plug) held
     at 0. Raises IkError naming `what` when no solution is found."""
     plant = station.plant
-    context = plant.CreateDefaultContext()
-    ik = InverseKinematics(plant, context, with_joint_limits=True)
+    ik = InverseKinematics(plant, _scratch_context(_IK_CONTEXTS, plant), with_joint_limits=True)
     tol = np.full(3, position_tolerance)
     ik.AddPositionConstraint(frame, np.zeros(3), plant.world_frame(), X_WF.translation() - tol,
                              X_WF.translation() + tol)
     ik.AddOrientationConstraint(frame, RotationMatrix(), plant.world_frame(), X_WF.rotation(),
                                 orientation_tolerance)
     q = ik.q()
-    wam_q = wam_position_indices(station)
-    others = [i for i in range(plant.num_positions()) if i not in wam_q]
+    wam_q, others = _wam_and_other_indices(station)
     # The held object's joints stay at rest; only the arm moves.
     for i in others:
         ik.prog().AddBoundingBoxConstraint(0.0, 0.0, q[i])
@@ -119,7 +135,7 @@ def card_edge_in_reader(station, q, plant_context=None) -> np.ndarray:
     flat card (in `plant_context` if given, else a default context). The one edge kinematics: the anchors, the
     straight paths, the slider viewer and the inspector use it."""
     plant = station.plant
-    context = plant.CreateDefaultContext() if plant_context is None else plant_context
+    context = _scratch_context(_EDGE_CONTEXTS, plant) if plant_context is None else plant_context
     plant.SetPositions(context, station.wam, np.asarray(q, dtype=float))
     X_WC = card_frame(plant, station.card).CalcPoseInWorld(context)
     return station.workcell.X_WR.inverse() @ X_WC.translation()
@@ -137,3 +153,13 @@ def straight_edge_path(station, q_from, q_to, duration: float, waypoints: int = 
 def wam_position_indices(station):
     plant = station.plant
     return [plant.GetJointByName(f"wam_joint{i}", station.wam).position_start() for i in range(1, 8)]
+
+
+def _wam_and_other_indices(station):
+    """(the WAM's position indices, every other position index), computed once per plant."""
+    indices = _WAM_INDICES.get(station.plant)
+    if indices is None:
+        wam_q = wam_position_indices(station)
+        others = [i for i in range(station.plant.num_positions()) if i not in wam_q]
+        indices = _WAM_INDICES[station.plant] = (wam_q, others)
+    return indices
