@@ -14,9 +14,10 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem, State
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, EventStatus, LeafSystem
 
-from cardswipe_drake.reader.read_model import ReaderStatus, ReadModel
+from cardswipe_drake.reader.read_model import (ATTEMPT_SIZE, READ_INDEX, ReaderStatus, ReadModel, attempt_of_values,
+                                               attempt_values, unchanged_out_of_slot)
 from cardswipe_drake.reader.stripe import ReaderSpec, StripeSpec, _check
 from cardswipe_drake.world.workcell import head_position_in_reader, in_slot
 
@@ -72,21 +73,31 @@ class CardReaderOracle(LeafSystem):
       success: 1-vector, the task interface's name for `read` (tasks.base.OracleHandles).
       successes: 1-vector, the number of passes that read so far (the sequencer judges a move by its rise).
       reason: abstract str, why the latest pass did not read ("" if it read, or before any pass).
-    State: one abstract ReadModel, updated by a periodic unrestricted update every `reader.period` s. The
-    outputs depend on the state only (no direct feedthrough), so `read` can feed back to the sequencer.
+    State: a ReadModel as two discrete vectors (ReadModel.state_values; and [attempts, reads, then one row of
+    read_model.ATTEMPT_SIZE floats per attempt, up to `max_attempts`]), updated by a periodic discrete update
+    every `reader.period` s. Discrete, not an abstract ReadModel: Drake copies the whole state of an
+    unrestricted update twice per update, and a Python value is copied with copy.deepcopy (a quarter of the
+    oracle's cost), a vector in C++. The outputs depend on the state only (no direct feedthrough), so `read`
+    can feed back to the sequencer.
 
     Construction: stripe (StripeSpec), reader (ReaderSpec), X_WR (the reader frame in world), segments (objects
-    with body_index, x_range, z_range, p_CBo in C, m; e.g. card.CardSegment after add_card).
+    with body_index, x_range, z_range, p_CBo in C, m; e.g. card.CardSegment after add_card), max_attempts (the
+    passes one episode may hold; a trial of the experiments has at most a few, more raises).
     The head point is H = (0, head_wall * slot_gap / 2, head_height) in R, y_H = -head_wall * y_R.
 
     Cost per update: the geometry is plain-float arithmetic on the few bodies that carry the track or the bottom
     edge (never numpy on the whole pose list). The in-slot test runs first, and a card whose bottom edge is not
-    in the slot skips the head geometry (the ReadModel ignores it then); a card far from the slot is rejected
-    from one body's position and a bound on the card's extent.
+    in the slot skips the head geometry (the ReadModel ignores it then); a card whose bottom bodies are all far
+    from the slot is rejected from their origins and each one's reach to its own edge. Out of the slot, a model with nothing to forget
+    (no pass, no speed window) is left as it is, without building it.
     """
 
-    def __init__(self, stripe: StripeSpec, reader: ReaderSpec, X_WR: RigidTransform, segments: Sequence):
+    def __init__(self, stripe: StripeSpec, reader: ReaderSpec, X_WR: RigidTransform, segments: Sequence,
+                 max_attempts: int = 64):
         super().__init__()
+        _check(isinstance(max_attempts, int) and max_attempts >= 1, "max_attempts", "an integer >= 1",
+               max_attempts)
+        self._max_attempts = max_attempts
         self._model_prototype = ReadModel(stripe, reader)
         self._stripe = stripe
         self._reader = reader
@@ -99,7 +110,10 @@ class CardReaderOracle(LeafSystem):
         self._bottom_edges = [(body, [float(x) for x in P_B[0]], float(P_B[1, 0]), float(P_B[2, 0]))
                               for body, P_B in bottoms]
         self._bodies = sorted({p[0] for p in self._pieces} | {b[0] for b in self._bottom_edges})
-        self._anchor, self._anchor_reach = _far_rejection_bound(segments, self._bottom_edges[0][0])
+        # Each bottom body's edge samples lie within this distance of its origin (its frame is rigid), plus a
+        # micrometre for the rounding of the transforms: a body whose origin is farther from the slot is not in it.
+        self._edge_reach = [(body, (max(math.hypot(x, y_B, z_B) for x in xs) + _REACH_MARGIN) ** 2)
+                            for body, xs, y_B, z_B in self._bottom_edges]
         X_WR = RigidTransform(X_WR)
         self._X_RW = _rows(X_WR.inverse())
         R_WR = X_WR.rotation().matrix()
@@ -112,9 +126,12 @@ class CardReaderOracle(LeafSystem):
         self._slot_depth = reader.slot_depth
 
         self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self._model_index = self.DeclareAbstractState(AbstractValue.Make(ReadModel(stripe, reader)))
-        self.DeclarePeriodicUnrestrictedUpdateEvent(reader.period, 0.0, self._UpdateModel)
-        state_only = {self.abstract_state_ticket(self._model_index)}
+        fresh = ReadModel(stripe, reader)
+        self._values_index = self.DeclareDiscreteState(np.array(fresh.state_values(), dtype=float))
+        self._attempts_index = self.DeclareDiscreteState(2 + ATTEMPT_SIZE * max_attempts)
+        self.DeclarePeriodicDiscreteUpdateEvent(reader.period, 0.0, self._UpdateModel)
+        state_only = {self.discrete_state_ticket(self._values_index),
+                      self.discrete_state_ticket(self._attempts_index)}
         self.DeclareVectorOutputPort("read", BasicVector(1), self._CalcRead, prerequisites_of_calc=state_only)
         self.DeclareAbstractOutputPort("message", lambda: AbstractValue.Make(""), self._CalcMessage,
                                        prerequisites_of_calc=state_only)
@@ -129,13 +146,13 @@ class CardReaderOracle(LeafSystem):
     # ------------------------------------------------------------------ public
     def Reset(self, context: Context) -> None:
         """Clears the read latch and the attempts (context: this system's context)."""
-        context.get_mutable_abstract_state(self._model_index).set_value(ReadModel(self._stripe, self._reader))
+        self._store(context.get_mutable_discrete_state(), ReadModel(self._stripe, self._reader))
 
     def Finish(self, context: Context) -> None:
         """The episode ended at context's time: records missed_slot / incomplete (see ReadModel.finish)."""
-        model = context.get_abstract_state(self._model_index).get_value().__copy__()
+        model = self._model(context)
         model.finish(context.get_time())
-        context.get_mutable_abstract_state(self._model_index).set_value(model)
+        self._store(context.get_mutable_discrete_state(), model)
 
     def GetStatus(self, context: Context) -> ReaderStatus:
         return self._model(context).status()
@@ -150,16 +167,52 @@ class CardReaderOracle(LeafSystem):
 
     # ---------------------------------------------------------------- private
     def _model(self, context: Context) -> ReadModel:
-        return context.get_abstract_state(self._model_index).get_value()
+        """The ReadModel the context's state describes (a new object: changing it leaves the context as it is)."""
+        table = context.get_discrete_state(self._attempts_index).get_value()
+        rows = table[2:2 + ATTEMPT_SIZE * int(table[0])].reshape(-1, ATTEMPT_SIZE).tolist()
+        return ReadModel.from_values(self._stripe, self._reader,
+                                     context.get_discrete_state(self._values_index).get_value().tolist(),
+                                     [attempt_of_values(row) for row in rows])
 
-    def _UpdateModel(self, context: Context, state: State) -> EventStatus:
+    def _store(self, discrete_state: DiscreteValues, model: ReadModel) -> None:
+        """Writes the whole model (its attempts too) into discrete_state."""
+        attempts = model.attempts
+        self._check_capacity(len(attempts))
+        table = [float(len(attempts)), float(sum(1 for a in attempts if a.read))]
+        for a in attempts:
+            table += attempt_values(a)
+        discrete_state.get_mutable_value(self._values_index)[:] = model.state_values()
+        values = discrete_state.get_mutable_value(self._attempts_index)
+        values[:] = 0.0
+        values[:len(table)] = table
+
+    def _check_capacity(self, n: int) -> None:
+        if n > self._max_attempts:
+            raise RuntimeError(f"CardReaderOracle: {n} passes in one episode, more than max_attempts = "
+                               f"{self._max_attempts} (construct the oracle with a larger max_attempts)")
+
+    def _UpdateModel(self, context: Context, discrete_state: DiscreteValues) -> EventStatus:
         rows = self._body_rows_if_near(self._poses_port.Eval(context))
         in_slot = rows is not None and self._card_in_slot(rows)
+        # discrete_state starts as a copy of the context's state: what this update does not write stays.
+        state = discrete_state.get_mutable_value(self._values_index)
+        values = state.tolist()
+        if not in_slot and unchanged_out_of_slot(values):
+            return EventStatus.Succeeded()
         # Out of the slot the model only notes that the head is not covered: the head geometry is not needed.
         u, gap, offset, facing, x_up = self._observe_stripe(rows) if in_slot else _NO_OBSERVATION
-        # `state` holds Drake's own copy of the model, so stepping it in place leaves `context` untouched.
-        model = state.get_mutable_abstract_state(self._model_index).get_mutable_value()
+        model = ReadModel.from_values(self._stripe, self._reader, values, [])
         model.step(context.get_time(), u, gap, offset, facing, in_slot, x_up)
+        state[:] = model.state_values()
+        ended = model.attempts  # the attempt of a pass that ended at this step, if one did
+        if ended:
+            table = discrete_state.get_mutable_value(self._attempts_index)
+            count = int(table[0])
+            self._check_capacity(count + len(ended))
+            for a in ended:
+                table[2 + ATTEMPT_SIZE * count:2 + ATTEMPT_SIZE * (count + 1)] = attempt_values(a)
+                table[0], table[1] = count + 1, table[1] + float(a.read)
+                count += 1
         return EventStatus.Succeeded()
 
     def _body_rows(self, poses) -> dict:
@@ -167,18 +220,17 @@ class CardReaderOracle(LeafSystem):
         return {body: poses[body].GetAsMatrix34().tolist() for body in self._bodies}
 
     def _body_rows_if_near(self, poses) -> Optional[dict]:
-        """_body_rows, or None when the anchor body is so far from the slot that no point of the card can be in
-        it (the in-slot test would be False)."""
-        m = poses[self._anchor].GetAsMatrix34().tolist()
-        x, y, z = _transform_point(self._X_RW, m[0][3], m[1][3], m[2][3])
-        dx = max(abs(x) - self._slot_half_length, 0.0)
-        dy = max(abs(y) - self._slot_half_gap, 0.0)
-        dz = max(z - self._slot_depth, 0.0)
-        if dx * dx + dy * dy + dz * dz > self._anchor_reach * self._anchor_reach:
-            return None
-        rows = {body: poses[body].GetAsMatrix34().tolist() for body in self._bodies if body != self._anchor}
-        rows[self._anchor] = m
-        return rows
+        """_body_rows, or None when every bottom body's origin is so far from the slot that none of its edge
+        samples can be in it (the in-slot test would be False): three coordinates per body, not twelve."""
+        m, hl, hg, depth = self._X_RW, self._slot_half_length, self._slot_half_gap, self._slot_depth
+        for body, reach_squared in self._edge_reach:
+            x, y, z = _transform_point(m, *poses[body].translation().tolist())
+            dx = max(abs(x) - hl, 0.0)
+            dy = max(abs(y) - hg, 0.0)
+            dz = max(z - depth, 0.0)
+            if dx * dx + dy * dy + dz * dz <= reach_squared:
+                return self._body_rows(poses)
+        return None
 
     def _observe_stripe(self, rows) -> Tuple[float, float, float, bool, float]:
         """(u, stripe_gap, track_offset, facing, x_up) from the piece of track nearest the head along x."""
@@ -227,20 +279,27 @@ class CardReaderOracle(LeafSystem):
                     return True
         return False
 
+    def _read(self, context: Context) -> bool:
+        return context.get_discrete_state(self._values_index).get_value()[READ_INDEX] != 0.0
+
     def _CalcRead(self, context: Context, output: BasicVector) -> None:
-        output.SetAtIndex(0, 1.0 if self._model(context).read else 0.0)
+        output.SetAtIndex(0, 1.0 if self._read(context) else 0.0)
 
     def _CalcMessage(self, context: Context, output: AbstractValue) -> None:
-        output.set_value(self._model(context).message or "")
+        output.set_value(self._stripe.message if self._read(context) else "")
 
     def _CalcStatus(self, context: Context, output: AbstractValue) -> None:
         output.set_value(self._model(context).status())
 
     def _CalcSuccesses(self, context: Context, output: BasicVector) -> None:
-        output.SetAtIndex(0, float(sum(1 for a in self._model(context).attempts if a.read)))
+        output.SetAtIndex(0, float(context.get_discrete_state(self._attempts_index).get_value()[1]))
 
     def _CalcReason(self, context: Context, output: AbstractValue) -> None:
-        output.set_value(self._model(context).last_reason or "")
+        table = context.get_discrete_state(self._attempts_index).get_value()
+        count = int(table[0])
+        last = attempt_of_values(table[2 + ATTEMPT_SIZE * (count - 1):2 + ATTEMPT_SIZE * count].tolist()) \
+            if count else None
+        output.set_value((last.reason or "") if last is not None else "")
 
 
 _NO_OBSERVATION = (_NAN, _NAN, _NAN, False, _NAN)
@@ -270,24 +329,7 @@ def _edge_line_in_reader(m_RW, m_WB, y_B, z_B):
     return a, b
 
 
-def _far_rejection_bound(segments, anchor_body: int) -> Tuple[int, float]:
-    """(anchor body, reach): every point of the card lies within `reach` of the anchor body's origin, however
-    the card bends. card.py's hinges keep each segment rigid and join neighbours along their shared edges, so a
-    path along the card between two of its points keeps its flat length, at most the card's length plus its
-    height; the anchor's origin is within its farthest corner of its own segment. Doubled: segments whose
-    hinges are not on their edges, and margin; the bound only matters for a card tens of cm from the slot."""
-    segments = list(segments)
-    x_lo = min(s.x_range[0] for s in segments)
-    x_hi = max(s.x_range[1] for s in segments)
-    z_lo = min(s.z_range[0] for s in segments)
-    z_hi = max(s.z_range[1] for s in segments)
-    anchor = next(s for s in segments if int(s.body_index) == anchor_body)
-    p = np.asarray(anchor.p_CBo, dtype=float)
-    corners = [np.array([x, 0.0, z]) for x in anchor.x_range for z in anchor.z_range]
-    to_own_material = max(float(np.linalg.norm(c - p)) for c in corners)
-    return anchor_body, 2.0 * ((x_hi - x_lo) + (z_hi - z_lo) + to_own_material)
-
-
+_REACH_MARGIN = 1.0e-6  # m
 _EDGE_SAMPLE_SPACING = 2.0e-3  # m along the bottom edge for the in-slot test; finer than the slot's ends matter
 
 

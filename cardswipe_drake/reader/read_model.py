@@ -210,6 +210,45 @@ class ReadModel:
             self._attempts.append(Attempt(direction=0, reason=reason, speed_min=_NAN, speed_mean=_NAN,
                                           speed_max=_NAN, t_start=t, t_end=t))
 
+    # ---------------------------------------------------------- as floats
+    # reader.oracle keeps the model in Drake discrete state (a vector is copied in C++; an abstract Python value
+    # would be deep-copied twice per update): the per-step scalars and the speed ring as one float vector, the
+    # attempts as rows of ATTEMPT_SIZE floats. A float holds each bool, int and double exactly.
+    def state_size(self) -> int:
+        """The length of state_values(): the scalars, then the ring's times, then its positions."""
+        return len(STATE_SCALARS) + 2 * self._n
+
+    def state_values(self) -> List[float]:
+        """Everything the model holds except its attempts (and the message, which follows from `read`)."""
+        d = self.__dict__
+        values = [d[name] for name in STATE_SCALARS]
+        values[_FAIL_REASON] = _REASON_CODE[self._fail_reason]
+        return values + self._buf_t + self._buf_u
+
+    @classmethod
+    def from_values(cls, stripe: StripeSpec, reader: ReaderSpec, values: List[float],
+                    attempts: List[Attempt]) -> "ReadModel":
+        """The model that state_values() and `attempts` describe (for stripe and reader: no checks, per step)."""
+        model = object.__new__(cls)
+        model.stripe, model.spec, model._a, model._b = stripe, reader, stripe.region_start_x, stripe.region_end_x
+        n = model._n = reader.window_steps + 1
+        model.load_values(values, n)
+        model._attempts = attempts
+        model._message = stripe.message if model._read else None
+        return model
+
+    def load_values(self, values: List[float], n: int) -> None:
+        d = self.__dict__
+        d.update(zip(STATE_SCALARS, values))
+        for name in _INTS:
+            d[name] = int(d[name])
+        for name in _BOOLS:
+            d[name] = d[name] != 0.0
+        d["_fail_reason"] = _REASON_OF_CODE[values[_FAIL_REASON]]
+        k = len(STATE_SCALARS)
+        self._buf_t = values[k:k + n]
+        self._buf_u = values[k + n:k + 2 * n]
+
     # Abstract state values are cloned by Drake every update; keep that to a few list copies.
     def __copy__(self) -> "ReadModel":
         other = object.__new__(ReadModel)
@@ -371,3 +410,39 @@ class ReadModel:
             self._read = True
             self._message = self.stripe.message
 
+
+
+STATE_SCALARS = ("_read", "_ever_at_head", "_finished", "_phase", "_armed", "_buf_count", "_buf_next", "_speed", "_last_t",
+            "_last_u", "_dir", "_partial", "_anchor_u", "_anchor_t", "_progress_max", "_vmin", "_vmax",
+            "_still_since", "_slow_since", "_offset_lost_since", "_fail_t", "_fail_reason", "_x_up")
+# ReadModel.step out of the slot clears the pass, the arming and the speed window, and nothing else.
+_PHASE, _ARMED, _BUF_COUNT, _SPEED = (STATE_SCALARS.index(name) for name in ("_phase", "_armed", "_buf_count", "_speed"))
+READ_INDEX = STATE_SCALARS.index("_read")
+
+
+def unchanged_out_of_slot(values: List[float]) -> bool:
+    """Whether step(in_slot=False) would leave a model with these state_values() as it is: no pass, not armed,
+    no speed window (so a system can skip building it)."""
+    return values[_PHASE] == _IDLE and values[_ARMED] == 0.0 and values[_BUF_COUNT] == 0.0 and \
+        values[_SPEED] != values[_SPEED]  # NaN
+
+
+_INTS = ("_phase", "_armed", "_buf_count", "_buf_next", "_dir")
+_BOOLS = ("_read", "_ever_at_head", "_finished", "_partial")
+_FAIL_REASON = STATE_SCALARS.index("_fail_reason")
+_REASON_CODE = {None: -1.0, **{reason: float(i) for i, reason in enumerate(REASONS)}}
+_REASON_OF_CODE = {code: reason for reason, code in _REASON_CODE.items()}
+_SLIDE_CODE = {None: -1.0, "top_down": 0.0, "bottom_up": 1.0}
+_SLIDE_OF_CODE = {code: slide for slide, code in _SLIDE_CODE.items()}
+ATTEMPT_SIZE = 9
+
+
+def attempt_values(a: Attempt) -> List[float]:
+    """An Attempt as ATTEMPT_SIZE floats (attempt_of_values inverts it exactly)."""
+    return [float(a.direction), _REASON_CODE[a.reason], a.speed_min, a.speed_mean, a.speed_max, a.t_start, a.t_end,
+            _SLIDE_CODE[a.slide], float(a.partial)]
+
+
+def attempt_of_values(v: List[float]) -> Attempt:
+    return Attempt(direction=int(v[0]), reason=_REASON_OF_CODE[v[1]], speed_min=v[2], speed_mean=v[3],
+                   speed_max=v[4], t_start=v[5], t_end=v[6], slide=_SLIDE_OF_CODE[v[7]], partial=v[8] != 0.0)
