@@ -115,17 +115,20 @@ class JointMoveSource(LeafSystem):
         plan_state.set_value(np.concatenate([q0, q1, [t0, duration, move_id, stopped, mode, stoppable]]))
 
     def _UpdateSample(self, context, discrete_state):
+        # Plain floats for the 7-vectors: per element the same operations as numpy's, in the same order (so the
+        # same bits), without numpy's per-call cost on arrays this small.
         n = self._n
-        plan = context.get_discrete_state(self._plan_index).get_value()
-        t = context.get_time() + self._period  # the sample the plant will use during the next step
+        now = context.get_time()
+        plan = context.get_discrete_state(self._plan_index).get_value().tolist()
+        t = now + self._period  # the sample the plant will use during the next step
         q0, q1 = plan[:n], plan[n:2 * n]
         t0, duration, move_id, stopped, mode, stoppable = plan[2 * n:]
         if self._command.HasValue(context):
             command = self._command.Eval(context)
             if command[0] != move_id:
-                q_now = context.get_discrete_state(self._desired).get_value()[:n].copy()
-                q0, q1, t0, duration, move_id = (q_now, command[MOVE_COMMAND_SIZE:].copy(), context.get_time(),
-                                                 command[1], command[0])
+                command = command.tolist()
+                q_now = context.get_discrete_state(self._desired).get_value()[:n].tolist()
+                q0, q1, t0, duration, move_id = q_now, command[MOVE_COMMAND_SIZE:], now, command[1], command[0]
                 stopped, mode, stoppable = 0.0, _MIN_JERK, command[2]
                 if self._path.HasValue(context) and self._path.Eval(context).move_id == move_id:
                     mode = _PATH
@@ -133,49 +136,55 @@ class JointMoveSource(LeafSystem):
                                  move_id, mode, stoppable=stoppable)
         # The detector clears its latch one sample after it sees a new move id, so a stop is honoured from the
         # move's third sample on; before that the latch may still belong to the previous move.
-        fresh = context.get_time() - t0 < 2.5 * self._period
+        fresh = now - t0 < 2.5 * self._period
         if (not stopped and stoppable > 0.5 and mode != _HOLD and not fresh and self._stop.HasValue(context)
                 and self._stop.Eval(context)[0] > 0.5):
-            q_hold = self._measured.Eval(context)[:n].copy()
+            q_hold = self._measured.Eval(context)[:n].tolist()
             self._write_plan(discrete_state.get_mutable_vector(self._plan_index), q_hold, q_hold, t0, duration,
                              move_id, _HOLD, stopped=1.0)
-            self._write_sample(discrete_state, q_hold, 0.0 * q_hold, 0.0 * q_hold)
+            zero = [0.0 * q for q in q_hold]
+            self._write_sample(discrete_state, q_hold + zero, zero)
             self._write_status(discrete_state, move_id, min(1.0, (t - t0) / duration), 1.0, 1.0)
             return
         if mode == _MIN_JERK:
             s = min(1.0, max(0.0, (t - t0) / duration))
             p, dp, ddp = min_jerk(s)
-            delta = q1 - q0
-            self._write_sample(discrete_state, q0 + p * delta, (dp / duration) * delta,
-                               (ddp / (duration * duration)) * delta)
+            delta = [b - a for a, b in zip(q0, q1)]
+            dp_t, ddp_t = dp / duration, ddp / (duration * duration)
+            self._write_sample(discrete_state, [a + p * d for a, d in zip(q0, delta)] + [dp_t * d for d in delta],
+                               [ddp_t * d for d in delta])
             progress = s
         elif mode == _PATH:
             trajectory = self._path.Eval(context).trajectory
             tau = t - t0
-            if 0.0 < tau < trajectory.end_time():
-                self._write_sample(discrete_state, trajectory.value(tau).ravel(),
-                                   trajectory.EvalDerivative(tau, 1).ravel(), trajectory.EvalDerivative(tau, 2).ravel())
+            end = trajectory.end_time()
+            if 0.0 < tau < end:
+                self._write_sample(discrete_state, np.concatenate([trajectory.value(tau).ravel(),
+                                                                   trajectory.EvalDerivative(tau, 1).ravel()]),
+                                   trajectory.EvalDerivative(tau, 2).ravel())
             else:
-                q = trajectory.value(min(max(tau, 0.0), trajectory.end_time())).ravel()
-                self._write_sample(discrete_state, q, 0.0 * q, 0.0 * q)
+                q = trajectory.value(min(max(tau, 0.0), end)).ravel()
+                self._write_sample(discrete_state, np.concatenate([q, 0.0 * q]), 0.0 * q)
             progress = min(1.0, max(0.0, tau / duration))
         elif mode == _POLYNOMIAL:
             trajectory = context.get_abstract_state(self._trajectory_index).get_value()
             if trajectory.start_time() < t < trajectory.end_time():
-                self._write_sample(discrete_state, trajectory.value(t).ravel(), trajectory.EvalDerivative(t, 1).ravel(),
+                self._write_sample(discrete_state, np.concatenate([trajectory.value(t).ravel(),
+                                                                   trajectory.EvalDerivative(t, 1).ravel()]),
                                    trajectory.EvalDerivative(t, 2).ravel())
             else:  # before or after the trajectory the arm rests at its end point: no velocity, no acceleration
                 tc = min(max(t, trajectory.start_time()), trajectory.end_time())
                 q = trajectory.value(tc).ravel()
-                self._write_sample(discrete_state, q, 0.0 * q, 0.0 * q)
+                self._write_sample(discrete_state, np.concatenate([q, 0.0 * q]), 0.0 * q)
             progress = min(1.0, max(0.0, (t - t0) / duration))
         else:
             progress = 1.0
         self._write_status(discrete_state, move_id, progress, float(progress >= 1.0), stopped)
 
-    def _write_sample(self, discrete_state, q, v, a):
-        discrete_state.get_mutable_vector(self._desired).set_value(np.concatenate([q, v]))
-        discrete_state.get_mutable_vector(self._accel).set_value(a)
+    def _write_sample(self, discrete_state, q_and_v, a):
+        """q_and_v: [q, v] (2n), a (n): arrays or lists of floats."""
+        discrete_state.set_value(self._desired, q_and_v)
+        discrete_state.set_value(self._accel, a)
 
     def _write_status(self, discrete_state, move_id, progress, done, stopped):
-        discrete_state.get_mutable_vector(self._status).set_value(np.array([move_id, progress, done, stopped]))
+        discrete_state.set_value(self._status, np.array([move_id, progress, done, stopped]))
