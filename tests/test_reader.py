@@ -487,3 +487,56 @@ def test_the_read_models_thresholds_come_from_the_scenario():
     assert (spec.stop_speed, spec.speed_window, spec.reverse_distance, spec.start_travel) == \
         (0.03, 0.012, 0.0004, 0.0015)
     assert spec.window_steps == 6  # 12 ms at 2 ms
+
+
+# ------------------------------------------------------------------------------- the model as floats
+def test_a_model_rebuilt_from_its_floats_at_every_step_decides_as_one_that_never_was():
+    """The oracle keeps the ReadModel in discrete state and rebuilds it each step: across a read, a too-slow
+    pass, a reversal, a lost contact and the card leaving the slot, the rebuilt one must end with the same
+    attempts (every field) and the same state as a model stepped directly."""
+    script = (full_pass(+1, 0.3) + full_pass(-1, 0.03) + path(-OUTSIDE, (0.0, 0.3), (-5e-3, 0.3))
+              + dwell(-OUTSIDE, 0.05) + path(-OUTSIDE, (OUTSIDE, 0.3)))
+    gaps = [GOOD_GAP] * len(script)
+    lost = len(script) - 40
+    gaps[lost:lost + 10] = [1e-3] * 10  # a lift off the head late in the last pass
+    in_slot = [True] * len(script)
+    in_slot[len(script) // 2:len(script) // 2 + 5] = [False] * 5
+    direct = ReadModel(STRIPE, SPEC)
+    rebuilt = ReadModel(STRIPE, SPEC)
+    for i, u in enumerate(script):
+        direct.step(i * DT, u, gaps[i], 0.0, True, in_slot[i], -1.0)
+        rebuilt = ReadModel.from_values(STRIPE, SPEC, [float(v) for v in rebuilt.state_values()], rebuilt.attempts)
+        rebuilt.step(i * DT, u, gaps[i], 0.0, True, in_slot[i], -1.0)
+    reasons = [a.reason for a in direct.attempts]
+    assert reasons[0] is None and TOO_SLOW in reasons and REVERSED in reasons and LOST_CONTACT in reasons
+    assert rebuilt.attempts == direct.attempts
+    assert str(rebuilt.state_values()) == str(direct.state_values())  # NaN == NaN as text
+    assert rebuilt.read and rebuilt.message == STRIPE.message
+
+
+class DownAndBack(ScriptedCardPoses):
+    """The card swiped down the slot at `speed`, then straight back up over the same stretch: two passes."""
+
+    def X_WC(self, t):
+        turn = 0.5
+        x = self._x0 + self._speed * (t if t < turn else 2 * turn - t)
+        return X_WR @ RigidTransform(self._R_RC, [x, Y_CARD, self._z])
+
+
+def test_the_oracle_says_when_an_episode_has_more_passes_than_it_holds():
+    for max_attempts, passes in ((2, 2), (1, None)):
+        builder = DiagramBuilder()
+        source = builder.AddSystem(DownAndBack(R_RC_GOOD, x0=0.075, speed=-0.3))
+        oracle = builder.AddSystem(CardReaderOracle(STRIPE, SPEC, X_WR, RIGID_CARD, max_attempts=max_attempts))
+        builder.Connect(source.get_output_port(), oracle.GetInputPort("body_poses"))
+        simulator = Simulator(builder.Build())
+        if passes is None:
+            with pytest.raises(RuntimeError, match="2 passes in one episode, more than max_attempts = 1"):
+                simulator.AdvanceTo(1.0)
+        else:
+            simulator.AdvanceTo(1.0)
+            context = oracle.GetMyContextFromRoot(simulator.get_context())
+            assert len(oracle.GetStatus(context).attempts) == passes
+            assert oracle.GetOutputPort("successes").Eval(context)[0] == passes  # both directions read
+    with pytest.raises(ReaderSpecError, match="max_attempts"):
+        CardReaderOracle(STRIPE, SPEC, X_WR, RIGID_CARD, max_attempts=0)
