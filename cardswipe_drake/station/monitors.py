@@ -113,6 +113,11 @@ class DamageMonitor(LeafSystem):
         self._half_gap = r.gap / 2 + scenario.card.thickness  # "in the gap", with a card's thickness of slack
         self._depth = r.depth
         self._half_length = r.body_length / 2 - 2e-3
+        # Each bottom body's sample points lie within this distance of its origin (its frame is rigid), plus a
+        # micrometre for the rounding of the transforms.
+        self._rows_RW = self._X_RW.GetAsMatrix34().tolist()
+        self._point_reach = [(body_index, (float(np.max(np.linalg.norm(pts, axis=0))) + 1e-6) ** 2)
+                             for body_index, pts in self._edge_points]
 
     def _UpdateDamage(self, context, discrete_state):
         q = self._card_state.Eval(context)
@@ -120,7 +125,12 @@ class DamageMonitor(LeafSystem):
         length = chain_bend([s * q[i] for s, i in zip(self._length_sign, self._length_idx)])
         damaged, max_h, max_l, left_gap, was_in, wall_pen, floor_pen = \
             context.get_discrete_state(self._damage).get_value()
-        inside, out, wall, floor = self._edge_inside_and_out(self._poses.Eval(context))
+        poses = self._poses.Eval(context)
+        if was_in == 0.0 and self._all_far_from_reader(poses):
+            # Not in the slot, no penetration, and "out of the gap" cannot count before the card was in it.
+            inside, out, wall, floor = False, False, 0.0, 0.0
+        else:
+            inside, out, wall, floor = self._edge_inside_and_out(poses)
         wall_pen, floor_pen = max(wall_pen, wall), max(floor_pen, floor)
         was_in = max(was_in, float(inside))
         # A straight card lifted out on purpose (a backtrack) is not "forced out": Fig. 7's card is bent.
@@ -156,6 +166,21 @@ class DamageMonitor(LeafSystem):
         wall = float(np.max(np.where(over_reader & (z > 0.0), depth_in_wall, 0.0)))
         floor = float(np.max(np.where(over_reader & edge, -z, 0.0)))
         return inside, out, max(wall, 0.0), max(floor, 0.0)
+
+    def _all_far_from_reader(self, poses) -> bool:
+        """Whether no sample point can be over the reader's length below its top face (|x_R| <= half length,
+        z_R <= depth: where every point that is in the slot, in a wall or below the floor lies), judged from
+        each bottom body's origin and its reach: three coordinates a body instead of the six-point pass."""
+        (r00, r01, r02, px), _, (r20, r21, r22, pz) = self._rows_RW
+        for body_index, reach_squared in self._point_reach:
+            p0, p1, p2 = poses[body_index].translation().tolist()
+            x = r00 * p0 + r01 * p1 + r02 * p2 + px
+            z = r20 * p0 + r21 * p1 + r22 * p2 + pz
+            dx = max(abs(x) - self._half_length, 0.0)
+            dz = max(z - self._depth, 0.0)
+            if dx * dx + dz * dz <= reach_squared:
+                return False
+        return True
 
     def _in_reader(self, X_WB, pts):
         X_RB = self._X_RW @ X_WB
