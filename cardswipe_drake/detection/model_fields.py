@@ -138,12 +138,14 @@ def coordinates_by_joint(T: np.ndarray, mean: np.ndarray, components: np.ndarray
 def coordinates_of_one(tau: list, mean: list, component_rows: list) -> list:
     """(τ - M)·P^T for one torque in Python floats: c_i = ((0 + (τ_1 - M_1)·P_i1) + ...) + (τ_7 - M_7)·P_i7.
 
-    Used per sample by the detector; for 7 × k numbers plain floats beat numpy's per-call overhead."""
+    Used per sample by the detector; for 7 × k numbers plain floats beat numpy's per-call overhead. τ - M is
+    formed once, not once per component (the same numbers: coordinates_by_joint forms it once too)."""
+    deviation = [t - m for t, m in zip(tau, mean)]
     coordinates = []
     for row in component_rows:
         c = 0.0
-        for t, m, p in zip(tau, mean, row):
-            c += (t - m) * p
+        for d, p in zip(deviation, row):
+            c += d * p
         coordinates.append(c)
     return coordinates
 
