@@ -249,7 +249,7 @@ class ReadModel:
         self._buf_t = values[k:k + n]
         self._buf_u = values[k + n:k + 2 * n]
 
-    # Abstract state values are cloned by Drake every update; keep that to a few list copies.
+    # A copy shares nothing mutable with the original: a few list copies (cheaper than copy.deepcopy's walk).
     def __copy__(self) -> "ReadModel":
         other = object.__new__(ReadModel)
         values = self.__dict__.copy()  # one dict copy is faster than an update and three attribute writes
