@@ -16,6 +16,12 @@ from cardswipe_drake.world.card import card_frame
 
 
 _SEED_NUDGES = (0.0, 0.02, -0.02, 0.05 * np.array([1, -1, 1, -1, 1, -1, 1]))  # rad, added to the arm's seed
+# A path's waypoint must be the next point of the same arm configuration, not another IK branch. SNOPT can report
+# success on a far local minimum of the seed cost: in the pose grid's damaged trial (docs/returns.md) a return's
+# third waypoint, 3 mm along its line, came back 2.48 rad away (joints 1 and 3 swung to the WAM's other branch),
+# and the spline between the two whipped the card out of the gap in 10 ms. The steps of a straight 10 cm move's
+# 13 waypoints are at most 0.05 rad (measured there), a branch switch is over 1 rad: 0.25 rad tells them apart.
+MAX_WAYPOINT_STEP = 0.25  # rad, the largest joint change between successive waypoints of a path
 
 
 class IkError(RuntimeError):
@@ -38,17 +44,21 @@ def card_pose_in_world(station, p_R_edge, tilt_deg: float = 0.0) -> RigidTransfo
 
 
 def solve_card_pose(station, X_WC: RigidTransform, q_seed, position_tolerance=1e-5,
-                    orientation_tolerance=1e-4) -> np.ndarray:
-    """The WAM joint angles that put the card frame at X_WC, the closest solution to q_seed."""
+                    orientation_tolerance=1e-4, max_step=None) -> np.ndarray:
+    """The WAM joint angles that put the card frame at X_WC, the closest solution to q_seed (within `max_step`
+    rad of it in every joint, if given)."""
     return solve_frame_pose(station, card_frame(station.plant, station.card), X_WC, q_seed, "the card",
-                            position_tolerance=position_tolerance, orientation_tolerance=orientation_tolerance)
+                            position_tolerance=position_tolerance, orientation_tolerance=orientation_tolerance,
+                            max_step=max_step)
 
 
 def solve_frame_pose(station, frame, X_WF: RigidTransform, q_seed, what: str, joint_weights=None,
-                     position_tolerance=1e-5, orientation_tolerance=1e-4) -> np.ndarray:
+                     position_tolerance=1e-5, orientation_tolerance=1e-4, max_step=None) -> np.ndarray:
     """The WAM joint angles that put `frame` (of the held object) at X_WF, the closest to q_seed in the
     `joint_weights`-weighted sense (default: equal); every other position (the card's hinges, the plug) held
-    at 0. Raises IkError naming `what` when no solution is found."""
+    at 0. With `max_step` (rad), a solution farther than that from q_seed in any joint is another IK branch and
+    is not accepted: the next restart is tried, and last the arm is confined to that box around the seed.
+    Raises IkError naming `what` when no solution is found."""
     plant = station.plant
     context = plant.CreateDefaultContext()
     ik = InverseKinematics(plant, context, with_joint_limits=True)
@@ -69,15 +79,26 @@ def solve_frame_pose(station, frame, X_WF: RigidTransform, q_seed, what: str, jo
     ik.prog().AddQuadraticErrorCost(weights, np.asarray(q_seed, dtype=float), q[wam_q])
     # SNOPT now and then stalls from the seed itself (about 1 in 30 straight inserts' waypoints, measured);
     # restarting it a little off the seed, the same fixed ways every time, keeps the answer deterministic.
+    q_seed = np.asarray(q_seed, dtype=float)
+
+    def near(result) -> bool:
+        return result.is_success() and (max_step is None
+                                        or np.abs(result.GetSolution(q)[wam_q] - q_seed).max() <= max_step)
+
     for nudge in _SEED_NUDGES:
         guess = seed.copy()
         guess[wam_q] += nudge
         ik.prog().SetInitialGuess(q, guess)
         result = Solve(ik.prog())
-        if result.is_success():
+        if near(result):
             break
-    if not result.is_success():
-        raise IkError(f"no WAM configuration puts {what} at p_W = {X_WF.translation()} "
+    if not near(result) and max_step is not None:
+        ik.prog().AddBoundingBoxConstraint(q_seed - max_step, q_seed + max_step, q[wam_q])
+        ik.prog().SetInitialGuess(q, seed)
+        result = Solve(ik.prog())
+    if not near(result):
+        where = "" if max_step is None else f" within {max_step} rad of the previous waypoint"
+        raise IkError(f"no WAM configuration{where} puts {what} at p_W = {X_WF.translation()} "
                       f"(solver {result.get_solver_id().name()})")
     return result.GetSolution(q)[wam_q]
 
@@ -106,7 +127,8 @@ def polyline_trajectory(station, points_R, durations, t_start: float, q_seed, wa
             if leg > 0 and k == 0:
                 continue  # the previous leg's last knot
             f = min_jerk(s)[0]
-            q = solve_card_pose(station, card_pose_in_world(station, (1 - f) * a + f * b, tilt_deg), q)
+            q = solve_card_pose(station, card_pose_in_world(station, (1 - f) * a + f * b, tilt_deg), q,
+                                max_step=MAX_WAYPOINT_STEP)
             times.append(t0 + duration * s)
             samples.append(q)
         t0 += duration
