@@ -11,7 +11,8 @@ from cardswipe_drake.sequencing.sequencer import SEQUENCER_PERIOD, SETTLE, STOP_
 
 DURATIONS = SimpleNamespace(start=0.5, insert=0.4, slide=0.35, back=0.3)
 INSERT = SimpleNamespace(phase="insert", is_return=False, destination=np.full(7, 0.1))
-BACK = SimpleNamespace(phase="insert", is_return=True, destination=np.full(7, -0.1))
+# A return undoes the move origin -> destination (it goes from where the arm is to the undone move's origin).
+BACK = SimpleNamespace(phase="insert", is_return=True, origin=np.full(7, 0.1), destination=np.full(7, -0.1))
 
 
 class ScriptedPlanner:

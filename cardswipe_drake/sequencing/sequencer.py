@@ -15,6 +15,7 @@ from pydrake.systems.framework import LeafSystem
 
 from cardswipe_drake.station.motion import MOVE_COMMAND_SIZE, PathCommand
 from cardswipe_drake.sequencing.planner import MoveOutcome, SequencePlanner
+from cardswipe_drake.sequencing.return_timing import retraced_fraction, return_duration
 
 SEQUENCER_PERIOD = 0.02  # s: decisions happen at move boundaries; the detector's stop is immediate anyway
 SETTLE = 0.05  # s at rest after each move before the next decision (as during calibration)
@@ -54,7 +55,8 @@ class KnnSequencer(LeafSystem):
       constrained (1, optional): the detector's latch; unconnected means the detector is off.
     Output ports:
       move_command (10): [move_id, duration s, stoppable (0/1), destination q (7)] for JointMoveSource; phase
-        moves are stoppable by the detector, returns are not.
+        moves are stoppable by the detector, returns are not. A phase move takes its phase's duration, a return
+        `back` scaled by the square root of the part of its move's path it retraces (return_timing).
       path_command (abstract motion.PathCommand): for a move of `straight_phases` (and its return),
         `straight_path` to the destination (the card: the straight line of its edge for inserts and slides);
         other moves are minimum-jerk in joint space.
@@ -138,11 +140,15 @@ class KnnSequencer(LeafSystem):
             state.get_mutable_discrete_state(self._book).set_value(book)
             return
         move = planner.next_move()
-        duration = getattr(self._durations, "back" if move.is_return else move.phase)
+        q_from = self._state_in.Eval(context)[:self._n].copy()
+        if move.is_return:  # it undoes the move origin -> destination from where the arm is
+            duration = return_duration(self._durations.back,
+                                       retraced_fraction(q_from, move.destination, move.origin))
+        else:
+            duration = getattr(self._durations, move.phase)
         move_id = command[0] + 1.0
         handle = context.get_abstract_state(self._handle).get_value()
         if self._straight_path is not None and move.phase in self._straight_phases:
-            q_from = self._state_in.Eval(context)[:self._n].copy()
             handle.path = PathCommand(move_id, self._straight_path(q_from, move.destination, duration))
         state.get_mutable_discrete_state(self._command).set_value(
             np.concatenate([[move_id, duration, 0.0 if move.is_return else 1.0], move.destination]))
