@@ -4,6 +4,8 @@
         per condition (and sweep point): reads, the first read's trial index, and reads after it
     python scripts/records_summary.py compare docs/results/narrow/trials.csv runs/check/trials.csv
         the trials both files hold, column by column, leaving out the clock columns; floats compared to 1e-6
+    python scripts/records_summary.py outcomes before/trials.csv after/trials.csv
+        per condition, each file side by side: successes, damaged trials, detector stops, moves, simulated s
 """
 
 import argparse
@@ -63,6 +65,36 @@ def compare(path_a: str, path_b: str) -> int:
     return 1 if differences else 0
 
 
+def outcomes(paths) -> int:
+    """Per condition and file: trials, successes, damaged, detector firings (stops), moves, simulated seconds."""
+    tables = []
+    for path in paths:
+        table = defaultdict(lambda: [0, 0, 0, 0, 0, 0.0])
+        with open(path, newline="") as f:
+            for row in csv.DictReader(f):
+                t = table[row["condition"]]
+                t[0] += 1
+                t[1] += _truthy(row["success"])
+                t[2] += _truthy(row["damaged"])
+                t[3] += int(row["detector_firings"])
+                t[4] += int(row["n_moves"])
+                t[5] += float(row["sim_time_s"] or 0.0)
+        tables.append(table)
+    conditions = sorted(set().union(*tables))
+    header = "".join(f" | {p}: trials, successes, damaged, stops, moves, sim s" for p in paths)
+    print(f"condition{header}")
+    totals = [[0, 0, 0, 0, 0, 0.0] for _ in paths]
+    for condition in conditions:
+        cells = []
+        for table, total in zip(tables, totals):
+            t = table.get(condition, [0, 0, 0, 0, 0, 0.0])
+            total[:] = [a + b for a, b in zip(total, t)]
+            cells.append(f" | {t[0]}, {t[1]}, {t[2]}, {t[3]}, {t[4]}, {t[5]:.1f}")
+        print(condition + "".join(cells))
+    print("all" + "".join(f" | {t[0]}, {t[1]}, {t[2]}, {t[3]}, {t[4]}, {t[5]:.1f}" for t in totals))
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     verbs = parser.add_subparsers(dest="verb", required=True)
@@ -70,8 +102,11 @@ def main() -> int:
     p = verbs.add_parser("compare")
     p.add_argument("a")
     p.add_argument("b")
+    verbs.add_parser("outcomes").add_argument("csv", nargs="+")
     args = parser.parse_args()
     try:
+        if args.verb == "outcomes":
+            return outcomes(args.csv)
         return first_read(args.csv) if args.verb == "first-read" else compare(args.a, args.b)
     except BrokenPipeError:  # piped into head
         return 0

@@ -55,7 +55,7 @@ def test_the_retraced_fraction_is_the_distance_back_over_the_moves_length():
     assert retraced_fraction(origin, origin, origin) == 1.0  # a move of zero length
 
 
-STOP_AT_PROGRESS = 0.56  # of the insert's time (its first half of the path): the edge is then pressed onto the top face
+STOP_AT_PROGRESS = 0.56  # of the insert's time (60 % of its path): the edge is then pressed onto the top face
 
 
 def _stopped_insert_and_its_return(full_length: bool, monkeypatch):
