@@ -13,6 +13,7 @@ import pytest
 from cardswipe_drake.runs.simulation import MotionPlan, run_plan
 from cardswipe_drake.scenario import load_scenario
 from cardswipe_drake.station.build import build_station
+from cardswipe_drake.world import poses
 from cardswipe_drake.world.poses import card_edge_in_reader, straight_edge_path
 
 POSE = ["reader.slot_floor_position=[0.8,0.05,0.65]", "reader.yaw_deg=-15.0"]
@@ -61,3 +62,11 @@ def test_the_return_from_the_grid_trials_jam_does_not_damage_the_card(station):
     assert not summary["card_left_gap"]
     forced_out = station.scenario.damage.forced_out_bend_deg
     assert max(summary["max_bend_deg"].values()) < forced_out / 2
+
+
+def test_a_path_that_leaves_its_line_is_never_built(station, monkeypatch):
+    """The second guard: without the waypoint bound (the IK then switches branch on this return, as before the
+    fix), the spline's check halfway between knots refuses the path instead of handing it to the arm."""
+    monkeypatch.setattr(poses, "MAX_WAYPOINT_STEP", None)
+    with pytest.raises(poses.IkError, match="leaves its straight line"):
+        straight_edge_path(station, Q_STOPPED, Q_ORIGIN, RETURN_DURATION)

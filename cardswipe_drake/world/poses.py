@@ -22,6 +22,10 @@ _SEED_NUDGES = (0.0, 0.02, -0.02, 0.05 * np.array([1, -1, 1, -1, 1, -1, 1]))  # 
 # and the spline between the two whipped the card out of the gap in 10 ms. The steps of a straight 10 cm move's
 # 13 waypoints are at most 0.05 rad (measured there), a branch switch is over 1 rad: 0.25 rad tells them apart.
 MAX_WAYPOINT_STEP = 0.25  # rad, the largest joint change between successive waypoints of a path
+# And halfway between two waypoints the spline's edge must still be on its line. Measured there, the edge stays
+# within 0.02 mm of it (docs/returns.md); the gap leaves the card 0.22 mm on each side, so 0.5 mm off means the
+# path is wrong, not imprecise.
+PATH_TOLERANCE = 0.5e-3  # m
 
 
 class IkError(RuntimeError):
@@ -113,13 +117,14 @@ def straight_line_trajectory(station, p_R_start, p_R_end, duration: float, t_sta
 def polyline_trajectory(station, points_R, durations, t_start: float, q_seed, waypoints: int = 25,
                         tilt_deg: float = 0.0) -> PiecewisePolynomial:
     """Straight legs between successive points (in R), each with its own minimum-jerk timing, stitched into one
-    joint trajectory through IK waypoints (each solved from the previous one, so the arm never switches
-    branch)."""
+    joint trajectory through IK waypoints (each solved within MAX_WAYPOINT_STEP of the previous one, so the arm
+    never switches branch). The spline is checked halfway between its knots: the card's edge there must be within
+    PATH_TOLERANCE of its leg's line, or IkError (a path that would carry the card elsewhere is never sent)."""
     if len(points_R) != len(durations) + 1:
         raise ValueError(f"polyline: {len(points_R)} points need {len(points_R) - 1} durations, got {len(durations)}")
     phases = np.linspace(0.0, 1.0, waypoints)
     q = np.asarray(q_seed, dtype=float)
-    times, samples = [], []
+    times, samples, lines = [], [], []
     t0 = t_start
     for leg, duration in enumerate(durations):
         a, b = np.asarray(points_R[leg], dtype=float), np.asarray(points_R[leg + 1], dtype=float)
@@ -131,9 +136,31 @@ def polyline_trajectory(station, points_R, durations, t_start: float, q_seed, wa
                                 max_step=MAX_WAYPOINT_STEP)
             times.append(t0 + duration * s)
             samples.append(q)
+            lines.append((a, b))  # the line the interval ending at this knot follows
         t0 += duration
     zero = np.zeros(len(q))
-    return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(np.array(times), np.array(samples).T, zero, zero)
+    trajectory = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(np.array(times), np.array(samples).T,
+                                                                          zero, zero)
+    _check_on_its_lines(station, trajectory, times, lines)
+    return trajectory
+
+
+def _check_on_its_lines(station, trajectory, times, lines) -> None:
+    """IkError if the card's edge halfway between two knots is farther than PATH_TOLERANCE from its leg."""
+    context = station.plant.CreateDefaultContext()
+    for k in range(1, len(times)):
+        a, b = lines[k]
+        p = card_edge_in_reader(station, trajectory.value(0.5 * (times[k - 1] + times[k])).ravel(), context)
+        length = np.linalg.norm(b - a)
+        if length > 0:
+            u = (b - a) / length
+            nearest = a + np.clip((p - a) @ u, 0.0, length) * u
+        else:
+            nearest = a
+        off = float(np.linalg.norm(p - nearest))
+        if off > PATH_TOLERANCE:
+            raise IkError(f"the joint path leaves its straight line by {off * 1e3:.2f} mm between waypoints {k - 1} "
+                          f"and {k} (tolerance {PATH_TOLERANCE * 1e3:.1f} mm)")
 
 
 def card_edge_in_reader(station, q, plant_context=None) -> np.ndarray:
