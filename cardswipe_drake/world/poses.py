@@ -19,8 +19,9 @@ _SEED_NUDGES = (0.0, 0.02, -0.02, 0.05 * np.array([1, -1, 1, -1, 1, -1, 1]))  # 
 # A path's waypoint must be the next point of the same arm configuration, not another IK branch. SNOPT can report
 # success on a far local minimum of the seed cost: in the pose grid's damaged trial (docs/returns.md) a return's
 # third waypoint, 3 mm along its line, came back 2.48 rad away (joints 1 and 3 swung to the WAM's other branch),
-# and the spline between the two whipped the card out of the gap in 10 ms. The steps of a straight 10 cm move's
-# 13 waypoints are at most 0.05 rad (measured there), a branch switch is over 1 rad: 0.25 rad tells them apart.
+# and the spline between the two whipped the card out of the gap in 10 ms. The steps between the 13 waypoints of
+# the 1160 inserts, slides and returns of a 10-trial reproduction are at most 0.066 rad (docs/returns.md), a
+# branch switch is over 1 rad: 0.25 rad tells them apart.
 MAX_WAYPOINT_STEP = 0.25  # rad, the largest joint change between successive waypoints of a path
 # And halfway between two waypoints the spline's edge must still be on its line. Measured there, the edge stays
 # within 0.02 mm of it (docs/returns.md); the gap leaves the card 0.22 mm on each side, so 0.5 mm off means the
