@@ -98,6 +98,11 @@ class ReaderConfig:
     friction: float = 0.2
     # Hydroelastic modulus of the reader's walls, base and the board (Pa); 0 makes them rigid hydroelastic.
     hydroelastic_modulus: float = 3.0e8
+    # Which parts get no hydroelastic properties, so that the compliant card's contact with them falls back to
+    # point contact (under plant.contact_model=hydroelastic_with_fallback): "none", or "away_from_head" (the slot
+    # floor's base, the wall opposite the head and the board; the head's wall stays hydroelastic). A speed
+    # option (scenarios/fast-point-walls.yaml, docs/fast_contact.md), never the default.
+    point_contact: str = "none"
 
 
 @dc.dataclass

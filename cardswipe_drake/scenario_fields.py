@@ -142,6 +142,7 @@ FIELD_SPECS = {
     "reader.start_travel": _m(high=0.1),
     "reader.friction": _FRICTION,
     "reader.hydroelastic_modulus": FieldSpec("Pa", 0.0, 1e12, expected=">= 0 Pa (0: rigid) and <= 1e12 Pa"),
+    "reader.point_contact": FieldSpec(choices=("none", "away_from_head")),
     "controller.kp": _gains("1/s^2"),
     "controller.kd": _gains("1/s"),
     "controller.ki": _gains("1/s^3"),

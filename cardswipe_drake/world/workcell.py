@@ -105,7 +105,9 @@ def _add_box(plant, body, name, size, centre, colour, config: ReaderConfig):
                                  colour if config.present else np.append(colour[:3], 0.25))
     if config.present:
         props = ProximityProperties()
-        if config.hydroelastic_modulus > 0:
+        if _point_contact_only(name, config):
+            pass  # no hydroelastic representation: the card's contact with this part falls back to point contact
+        elif config.hydroelastic_modulus > 0:
             AddCompliantHydroelasticProperties(resolution_hint=1.0, hydroelastic_modulus=config.hydroelastic_modulus,
                                                properties=props)
             props.AddProperty("material", "hunt_crossley_dissipation", 5.0)
@@ -114,3 +116,13 @@ def _add_box(plant, body, name, size, centre, colour, config: ReaderConfig):
             AddRigidHydroelasticProperties(properties=props)
         props.AddProperty("material", "coulomb_friction", CoulombFriction(config.friction, config.friction))
         plant.RegisterCollisionGeometry(body, X, Box(*size), f"{name}_collision", props)
+
+
+def _point_contact_only(name: str, config: ReaderConfig) -> bool:
+    """reader.point_contact: the parts left without hydroelastic properties. "away_from_head" keeps the head's
+    wall (the one a read rubs) hydroelastic and gives the floor's base, the other wall and the board point
+    contact."""
+    if config.point_contact == "none":
+        return False
+    head_side = "wall_plus" if config.head_wall > 0 else "wall_minus"
+    return name != head_side

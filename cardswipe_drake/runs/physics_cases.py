@@ -1,0 +1,126 @@
+"""The physics checks' motions, shared by the tests (tests/test_station.py, tests/test_detection_physics.py) and
+scripts/contact_mode_check.py, which runs them on other contact settings: the abuse cases (the card pressed or
+jammed into the reader, with the overlap bound each must keep) and the sequencer's slide aimed into a wall.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+from typing import Dict, Tuple
+
+import numpy as np
+
+from cardswipe_drake.runs.simulation import (SEATED_HEIGHT, SETTLE_TIME, MotionPlan, SwipeRequest, advance,
+                                             make_simulator, run_plan, slot_path, summarize)
+from cardswipe_drake.scenario import Scenario, with_station
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.station.sensing import SIGNAL_PORTS
+from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
+from cardswipe_drake.world.robot import WAM_HOME
+
+ABUSE_CASES = ("hard-wall-press", "floor-jam", "top-face")
+ABUSE_TRAVEL_TIME = 0.5  # s for the straight drive of each abuse case
+ABUSE_HOLD_TIME = 0.3  # s held at its end, pressing
+# The sequencer's slide starts from the card's edge 1 mm above the floor, at the entry end.
+INSERT_HOVER = 1.0e-3  # m
+WALL_SLIDE_ACROSS_MM = 15.0  # the slide's end aimed this far across the gap: the card is forced out unstopped
+
+
+def abuse_path(scenario: Scenario, abuse: str) -> Tuple[np.ndarray, np.ndarray]:
+    """(start, end) of the card's bottom-edge midpoint in the reader frame R."""
+    r = scenario.reader
+    wall = r.head_wall
+    paths = {
+        # 10 mm sideways at the bottom edge with the card in the slot: 50 times the slot's 0.2 mm play.
+        "hard-wall-press": ([0.0, 0.0, SEATED_HEIGHT], [0.0, wall * 10e-3, SEATED_HEIGHT]),
+        # 3 mm down into the slot floor: the card's edge jammed onto it.
+        "floor-jam": ([0.0, 0.0, SEATED_HEIGHT], [0.0, 0.0, -3e-3]),
+        # Beside the slot, above a wall's top face, then 3 mm down into it.
+        "top-face": ([0.0, wall * 6e-3, r.depth + 10e-3], [0.0, wall * 6e-3, r.depth - 3e-3]),
+    }
+    if abuse not in paths:
+        raise ValueError(f"abuse {abuse!r}: expected one of {', '.join(ABUSE_CASES)}")
+    start, end = paths[abuse]
+    return np.array(start), np.array(end)
+
+
+def plan_abuse(station, abuse: str) -> MotionPlan:
+    start, end = abuse_path(station.scenario, abuse)
+    q0 = solve_card_pose(station, card_pose_in_world(station, start), WAM_HOME)
+    trajectory = straight_line_trajectory(station, start, end, ABUSE_TRAVEL_TIME, SETTLE_TIME, q0)
+    return MotionPlan(abuse, q0, trajectory, SETTLE_TIME + ABUSE_TRAVEL_TIME + ABUSE_HOLD_TIME)
+
+
+def abuse_bound(scenario: Scenario, abuse: str) -> float:
+    """The overlap (m) the card may reach into the reader. Face-on (a wall press), tunnelling is the card's
+    mid-plane reaching the wall: overlap > t/2. Edge-on (the floor, a top face), the overlap includes the
+    compliant card's own 0.38 mm pressure field along its height, so the bound is the card's thickness: anything
+    deeper would be the edge passing into the body."""
+    t = scenario.card.thickness
+    return t / 2 if abuse == "hard-wall-press" else t
+
+
+@dc.dataclass(frozen=True)
+class AbuseResult:
+    abuse: str
+    summary: Dict  # the run summary
+    wall_penetration: float  # m, the card's deepest overlap with a wall (the damage monitor's)
+    floor_penetration: float  # m, with the slot floor or a top face
+    bound: float  # m
+    max_speed: float  # largest |v| of the plant's generalized velocities at the end (rad/s or m/s)
+    torque_finite: bool
+
+    @property
+    def overlap(self) -> float:
+        return max(self.wall_penetration, self.floor_penetration)
+
+    @property
+    def passed(self) -> bool:
+        """Pressed for real (> 1 N), within its overlap bound, and no explosion."""
+        return (self.summary["peak_contact_force_n"] > 1.0 and self.overlap < self.bound
+                and np.isfinite(self.max_speed) and self.max_speed < 50.0 and self.torque_finite)
+
+
+def run_abuse(scenario: Scenario, abuse: str) -> AbuseResult:
+    """One abuse case on the real station (build_station's default systems, so the contact monitor too)."""
+    station = build_station(scenario)
+    plan = plan_abuse(station, abuse)
+    simulator = make_simulator(station, plan.q_initial)
+    summary = run_plan(station, plan, simulator=simulator)
+    context = simulator.get_context()
+    damage = station.diagram.GetOutputPort("damage").Eval(context)
+    v = station.plant.GetVelocities(station.plant_context(context))
+    torque = station.logs(context)["measured_torque"]
+    return AbuseResult(abuse, summary, float(damage[5]), float(damage[6]), abuse_bound(scenario, abuse),
+                       float(np.abs(v).max()) if np.all(np.isfinite(v)) else float("inf"),
+                       bool(np.all(np.isfinite(torque))))
+
+
+def slide_into_wall(scenario: Scenario, model=None, direction: str = "down",
+                    across_mm: float = WALL_SLIDE_ACROSS_MM):
+    """The sequencer's slide move (ONE minimum-jerk joint-space move of the slide duration from an insert pose
+    to a slide pose beyond the exit end) aimed `across_mm` across the gap, on the station without the oracle,
+    with the detector `model` wired in (None: no detector): (run summary, 500 Hz logs)."""
+    station = build_station(with_station(scenario, oracle=False), detector=model)
+    start, end = slot_path(scenario, SwipeRequest(direction=direction))
+    insert = start + [0.0, 0.0, INSERT_HOVER - start[2]]
+    q_insert = solve_card_pose(station, card_pose_in_world(station, insert), WAM_HOME)
+    q_slide = solve_card_pose(station, card_pose_in_world(station, end + [0.0, across_mm * 1e-3, 0.0]), q_insert)
+    simulator = make_simulator(station, q_insert)
+    context = simulator.get_mutable_context()
+    advance(simulator, SETTLE_TIME, station)
+    moves = station.move_source
+    duration = scenario.sequencer.move_duration.slide
+    moves.SetMove(moves.GetMyMutableContextFromRoot(context), q_slide, duration)
+    end_time = SETTLE_TIME + duration + 0.3
+    advance(simulator, end_time, station)
+    return summarize(station, context, end_time, wall_time=0.0), station.logs(context)
+
+
+def offline_latency_ms(model, summary: Dict, logs: Dict) -> float:
+    """The first sample `model` flags in a detector-free run, in ms after the first contact (0.5 N); NaN when it
+    never flags or there was no contact."""
+    flagged = model.classify(logs[SIGNAL_PORTS[model.signal]])
+    if not flagged.any() or summary["first_contact_time_s"] is None:
+        return float("nan")
+    return 1e3 * (logs["time"][np.argmax(flagged)] - summary["first_contact_time_s"])
