@@ -29,14 +29,12 @@ import pytest
 
 from cardswipe_drake.detection.calibration import PAUSE, calibrate, calibration_moves, record_free_space, start_move
 from cardswipe_drake.detection.background_model import BackgroundModel
-from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose
-from cardswipe_drake.world.robot import WAM_HOME
+from cardswipe_drake.runs.physics_cases import WALL_SLIDE_ACROSS_MM, offline_latency_ms, slide_into_wall
 from cardswipe_drake.scenario import load_scenario, with_station
 from cardswipe_drake.station.sensing import SIGNAL_PORTS
 from cardswipe_drake.tasks import CARD_SWIPE
-from cardswipe_drake.runs.simulation import (SETTLE_TIME, SwipeRequest, advance, make_simulator,
-                                        plan_motion, plan_sequencer_slide, run_plan, slot_path,
-                                             summarize)
+from cardswipe_drake.runs.simulation import (SwipeRequest, make_simulator, plan_motion, plan_sequencer_slide,
+                                             run_plan)
 from cardswipe_drake.station.build import build_station
 from cardswipe_drake.runs.swipe import swipe
 
@@ -47,7 +45,7 @@ LATENCY_BOUND_MS = 20.0  # issue 3, section 6
 # A first flag more than this before the 0.5 N "first contact" is not a detection of the wall: the seated card
 # rests on the head with 0.02-0.05 N before the slide, and a wall's force passes 0.1 N a few ms before 0.5 N.
 EARLIEST_MS = -10.0
-ACROSS_MM = 15.0
+ACROSS_MM = WALL_SLIDE_ACROSS_MM
 
 
 @pytest.fixture(scope="module")
@@ -66,33 +64,17 @@ def model(calibration):
     return calibration[0]
 
 
-INSERT_HOVER = 1.0e-3  # m: the slide starts from the card's edge 1 mm above the floor, at the entry end
-
-
 def _slide_into_wall(scenario, model=None, direction: str = "down", across_mm: float = ACROSS_MM):
-    """The sequencer's slide move aimed `across_mm` across the gap: (run summary, 500 Hz logs)."""
-    station = build_station(with_station(scenario, oracle=False), detector=model)
-    start, end = slot_path(scenario, SwipeRequest(direction=direction))
-    insert = start + [0.0, 0.0, INSERT_HOVER - start[2]]
-    q_insert = solve_card_pose(station, card_pose_in_world(station, insert), WAM_HOME)
-    q_slide = solve_card_pose(station, card_pose_in_world(station, end + [0.0, across_mm * 1e-3, 0.0]), q_insert)
-    simulator = make_simulator(station, q_insert)
-    context = simulator.get_mutable_context()
-    advance(simulator, SETTLE_TIME, station)
-    moves = station.move_source
-    duration = scenario.sequencer.move_duration.slide
-    moves.SetMove(moves.GetMyMutableContextFromRoot(context), q_slide, duration)
-    end_time = SETTLE_TIME + duration + 0.3
-    advance(simulator, end_time, station)
-    return summarize(station, context, end_time, wall_time=0.0), station.logs(context)
+    """The sequencer's slide move aimed `across_mm` across the gap (runs/physics_cases.py, which
+    scripts/contact_mode_check.py also runs): (run summary, 500 Hz logs)."""
+    return slide_into_wall(scenario, model, direction, across_mm)
 
 
 def _offline_latency_ms(model, summary, logs) -> float:
     """First sample the model flags in a detector-free run, in ms after the first contact (0.5 N)."""
-    flagged = model.classify(logs[SIGNAL_PORTS[model.signal]])
-    assert flagged.any(), "the detector never flags the wall"
+    assert model.classify(logs[SIGNAL_PORTS[model.signal]]).any(), "the detector never flags the wall"
     assert summary["first_contact_time_s"] is not None
-    return 1e3 * (logs["time"][np.argmax(flagged)] - summary["first_contact_time_s"])
+    return offline_latency_ms(model, summary, logs)
 
 
 @pytest.fixture(scope="module")

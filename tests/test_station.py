@@ -3,11 +3,9 @@
 import numpy as np
 import pytest
 
-from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose, straight_line_trajectory
-from cardswipe_drake.world.robot import WAM_HOME
+from cardswipe_drake.runs.physics_cases import ABUSE_CASES, run_abuse
 from cardswipe_drake.scenario import load_scenario, with_station
-from cardswipe_drake.runs.simulation import (SEATED_HEIGHT, SETTLE_TIME, MotionPlan, make_simulator, plan_motion,
-                                        run_plan, scenario_for_motion)
+from cardswipe_drake.runs.simulation import make_simulator, plan_motion, run_plan, scenario_for_motion
 from cardswipe_drake.station.build import build_station
 
 
@@ -85,39 +83,19 @@ def test_press_wall_moves_the_measured_torque_outside_its_free_swipe_range(free_
     assert press_summary["max_bend_deg"]["height"] > 2.0, "the card bends when the hand pushes it into a wall"
 
 
-@pytest.mark.parametrize("abuse", ["hard-wall-press", "floor-jam", "top-face"])
+@pytest.mark.parametrize("abuse", ABUSE_CASES)
 def test_abuse_neither_tunnels_nor_explodes(abuse):
-    scenario = load_scenario()
-    station = build_station(scenario)
-    r, t = scenario.reader, scenario.card.thickness
-    wall = r.head_wall
-    start, end = {
-        # 10 mm sideways at the bottom edge with the card in the slot: 50 times the slot's 0.2 mm play.
-        "hard-wall-press": ([0.0, 0.0, SEATED_HEIGHT], [0.0, wall * 10e-3, SEATED_HEIGHT]),
-        # 3 mm down into the slot floor: the card's edge jammed onto it.
-        "floor-jam": ([0.0, 0.0, SEATED_HEIGHT], [0.0, 0.0, -3e-3]),
-        # Beside the slot, above a wall's top face, then 3 mm down into it.
-        "top-face": ([0.0, wall * 6e-3, r.depth + 10e-3], [0.0, wall * 6e-3, r.depth - 3e-3]),
-    }[abuse]
-    q0 = solve_card_pose(station, card_pose_in_world(station, start), WAM_HOME)
-    trajectory = straight_line_trajectory(station, start, end, 0.5, SETTLE_TIME, q0)
-    plan = MotionPlan(abuse, q0, trajectory, SETTLE_TIME + 0.8)
-    simulator = make_simulator(station, q0)
-    summary = run_plan(station, plan, simulator=simulator)
-    context = simulator.get_context()
-    damage = station.diagram.GetOutputPort("damage").Eval(context)
-    wall_penetration, floor_penetration = damage[5], damage[6]
+    # The cases and their overlap bounds (face-on t/2, edge-on t) are runs/physics_cases.py's, which
+    # scripts/contact_mode_check.py also runs on other contact settings.
+    result = run_abuse(load_scenario(), abuse)
+    summary = result.summary
     assert summary["peak_contact_force_n"] > 1.0, "the abuse must really press"
-    # Face-on (a wall press), tunnelling is the card's mid-plane reaching the wall: overlap > t/2. Edge-on (the
-    # floor, a top face), the overlap includes the compliant card's own 0.38 mm pressure field along its
-    # height, so the bound is the card's thickness: anything deeper would be the edge passing into the body.
-    bound = t / 2 if abuse == "hard-wall-press" else t
-    assert wall_penetration < bound, f"card went {wall_penetration * 1e3:.3f} mm into a wall ({summary})"
-    assert floor_penetration < bound, f"card went {floor_penetration * 1e3:.3f} mm into the floor"
-    v = station.plant.GetVelocities(station.plant_context(context))
-    assert np.all(np.isfinite(v)) and np.abs(v).max() < 50.0, "no explosion"
-    logs = station.logs(context)
-    assert np.all(np.isfinite(logs["measured_torque"]))
+    assert result.wall_penetration < result.bound, \
+        f"card went {result.wall_penetration * 1e3:.3f} mm into a wall ({summary})"
+    assert result.floor_penetration < result.bound, \
+        f"card went {result.floor_penetration * 1e3:.3f} mm into the floor"
+    assert np.isfinite(result.max_speed) and result.max_speed < 50.0, "no explosion"
+    assert result.torque_finite
 
 
 def test_a_station_without_the_contact_monitor_summarises_without_contact_statistics():

@@ -13,6 +13,10 @@ real plant, the checks the tests make on the default:
              (down and bottom-up); in the diagram it is stopped in time, before the card is forced out; the slow
              press into the head's wall is stopped within 60 ms and below a 2 deg bend; the sequencer's well-aimed
              slides read and are not stopped;
+  walls      scripts/compare_detectors.py's scored wall cases (press-wall +-8 mm, slides veering 15 mm, the slide
+             from outside 8 mm beside the slot, the sequencer's slides across the gap and on the centre line),
+             detector-free, classified offline: detected (no false alarm) before the card leaves the gap, the
+             latency reported (the slow presses take 16-50 ms by design, so 20 ms is not their bound);
   swipe      `cardswipe swipe` with its defaults (no detector): the card reads;
   cost       bench_sim's case (b) (`slot`: the slide in the slot, C++ only) in this run, per mode, interleaved.
 
@@ -28,12 +32,16 @@ import math
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
+import numpy as np
 from tqdm import tqdm
 
 from cardswipe_drake.benchmarks.sim_benchmark import (BEND_TOLERANCE_DEG, PEAK_FORCE_TOLERANCE, gentle_physics,
                                                       machine, measure_interleaved, physics_verdict)
 from cardswipe_drake.benchmarks.sim_diagrams import DEFAULT, build_bench_diagram
 from cardswipe_drake.detection.calibration import calibrate
+from cardswipe_drake.detection.comparison import score_case
+from cardswipe_drake.detection.comparison_cases import default_cases
+from cardswipe_drake.detection.comparison_runs import trace_case
 from cardswipe_drake.runs.physics_cases import (ABUSE_CASES, WALL_SLIDE_ACROSS_MM, offline_latency_ms, run_abuse,
                                                 slide_into_wall)
 from cardswipe_drake.runs.simulation import SwipeRequest, plan_motion, plan_sequencer_slide, run_plan
@@ -49,7 +57,7 @@ LATENCY_BOUND_MS = 20.0
 EARLIEST_MS = -10.0
 PRESS_LATENCY_BOUND_MS = 60.0
 PRESS_BEND_BOUND_DEG = 2.0
-GROUPS = ("abuse", "gentle", "detection", "swipe")
+GROUPS = ("abuse", "gentle", "detection", "walls", "swipe")
 
 
 @dc.dataclass(frozen=True)
@@ -116,7 +124,8 @@ def detection_checks(scenario: Scenario, model) -> List[Check]:
         summary, logs = slide_into_wall(scenario, direction=direction, across_mm=across)
         bend = max(summary["max_bend_deg"].values())
         checks.append(Check("detection", f"{label}, no detector: forced out", bool(summary["card_left_gap"]),
-                            f"left the gap: {summary['card_left_gap']}, bend {bend:.1f} deg", "forced out"))
+                            f"left the gap: {summary['card_left_gap']}, bend {bend:.1f} deg, damaged: {summary['damaged']}",
+                            "forced out"))
         latency = offline_latency_ms(model, summary, logs)
         checks.append(Check("detection", f"{label}: flagged after first contact",
                             EARLIEST_MS <= latency <= LATENCY_BOUND_MS, _ms(latency),
@@ -151,6 +160,25 @@ def detection_checks(scenario: Scenario, model) -> List[Check]:
     return checks
 
 
+def wall_case_checks(scenario: Scenario, model) -> List[Check]:
+    checks = []
+    for case in default_cases():
+        if case.kind != "wall" or not case.scored:
+            continue
+        trace = trace_case(scenario, case)
+        score = score_case(trace, case, model.classify(trace.torques[model.signal]))
+        fired = None if score.fired_s is None else int(np.argmin(np.abs(trace.time - score.fired_s)))
+        left_before = fired is not None and bool(trace.left_gap[fired])
+        forced_out = bool(trace.left_gap.any())
+        value = ("never flagged" if fired is None else
+                 f"{_ms(score.latency_ms)}, bend {score.bend_deg:.1f} deg"
+                 + (", false alarm" if score.false_alarm else "") + (", after it left the gap" if left_before else ""))
+        value += f"; unstopped: {'forced out' if forced_out else 'stays in the gap'}"
+        checks.append(Check("walls", case.name, score.detected and not left_before, value,
+                            "detected before the card leaves the gap"))
+    return checks
+
+
 def swipe_checks(scenario: Scenario) -> List[Check]:
     summary = swipe(build_station(scenario), SwipeRequest())
     return [Check("swipe", "`cardswipe swipe` (defaults, no detector): reads", bool(summary["read"]),
@@ -168,7 +196,7 @@ def slot_costs(modes: Sequence[Mode], plan, repeats: int) -> Dict[str, Dict]:
     default's."""
     benches = {mode.name: build_bench_diagram(mode.scenario, plan) for mode in modes}
     timings = measure_interleaved(benches, plan, repeats)
-    reference = timings["default"].get("us_per_step")
+    reference = timings[modes[0].name].get("us_per_step")
     out = {}
     for name, timing in timings.items():
         if "error" in timing:
@@ -180,15 +208,16 @@ def slot_costs(modes: Sequence[Mode], plan, repeats: int) -> Dict[str, Dict]:
 
 
 def run_checks(modes: Sequence[Mode], groups: Sequence[str] = GROUPS, repeats: int = 2,
-               progress: bool = True, model=None) -> Dict:
-    """Every check of `groups` for every mode, then the cost of (b) per mode. `model`: the detector's background
-    model (None: calibrated here on the default scenario, if the detection group runs)."""
+               progress: bool = True, model=None, abuse_cases: Sequence[str] = ABUSE_CASES) -> Dict:
+    """Every check of `groups` for every mode (the first is the reference: the default), then the cost of (b)
+    per mode (`repeats` timed runs each; 0: not timed). `model`: the detector's background model (None:
+    calibrated here on the first mode's scenario, if a detection group runs)."""
     unknown = set(groups) - set(GROUPS)
     if unknown:
         raise ValueError(f"groups: expected names from {', '.join(GROUPS)}, got {', '.join(sorted(unknown))}")
     default = modes[0].scenario
     plan = plan_motion(build_station(default), "slot-swipe")
-    if "detection" in groups and model is None:
+    if {"detection", "walls"} & set(groups) and model is None:
         model = calibrate(default, samples=CALIBRATION_SAMPLES, progress=False)[0]
     jobs: List[tuple] = []
     for mode in modes:
@@ -198,12 +227,14 @@ def run_checks(modes: Sequence[Mode], groups: Sequence[str] = GROUPS, repeats: i
     reference = None
     for mode, group in tqdm(jobs, desc="contact modes", unit="check group", disable=not progress):
         if group == "abuse":
-            checks = abuse_checks(mode.scenario)
+            checks = abuse_checks(mode.scenario, abuse_cases)
         elif group == "gentle":
             checks, physics = gentle_checks(mode.scenario, plan, reference)
             reference = reference or physics  # the default runs first
         elif group == "detection":
             checks = detection_checks(mode.scenario, model)
+        elif group == "walls":
+            checks = wall_case_checks(mode.scenario, model)
         else:
             checks = swipe_checks(mode.scenario)
         results[mode.name]["checks"].extend(checks)

@@ -1,0 +1,105 @@
+"""The optional fast contact modes (issue 10, direction 5): the scenario files select what they say, on the real
+plant, and scripts/contact_mode_check.py's machinery passes the default's abuse overlap and fails a bad setting.
+The whole check (every group, every mode) is a script run, not a test: docs/fast_contact.md has its table."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from pydrake.multibody.plant import AddMultibodyPlant, ContactModel
+from pydrake.systems.framework import DiagramBuilder
+
+from cardswipe_drake.benchmarks.contact_mode_check import CANDIDATES, Mode, abuse_checks, run_checks
+from cardswipe_drake.runs.physics_cases import run_abuse
+from cardswipe_drake.scenario import load_scenario
+from cardswipe_drake.station.build import add_models
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "contact_mode_check.py"
+POINT = SCENARIOS / "fast-point-contact.yaml"
+POINT_WALLS = SCENARIOS / "fast-point-walls.yaml"
+# A reader 1000 times softer than the default's 3e8 Pa: the card's face sinks past its mid-plane into the wall.
+MUCH_SOFTER_READER = "reader.hydroelastic_modulus=3e5"
+
+
+def _hydroelastic_parts(scenario):
+    """{collision geometry name: has hydroelastic properties} of the reader and the board, on a real plant."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
+    add_models(plant, scenario)
+    plant.Finalize()
+    inspector = scene_graph.model_inspector()
+    parts = {}
+    for body_name in ("reader_body", "board"):
+        for geometry in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(body_name)):
+            props = inspector.GetProximityProperties(geometry)
+            parts[inspector.GetName(geometry).split("::")[-1]] = props.HasProperty("hydroelastic", "compliance_type")
+    return plant, parts
+
+
+def test_the_candidates_are_the_packaged_scenario_files_and_never_the_default():
+    assert set(CANDIDATES) == {POINT, POINT_WALLS}
+    default = load_scenario()
+    assert default.plant.contact_model == "hydroelastic_with_fallback" and default.reader.point_contact == "none"
+
+
+def test_fast_point_contact_selects_point_contact_on_the_plant():
+    plant, _ = _hydroelastic_parts(load_scenario(POINT))
+    assert plant.get_contact_model() == ContactModel.kPoint
+
+
+def test_fast_point_walls_leaves_only_the_head_wall_hydroelastic():
+    scenario = load_scenario(POINT_WALLS)
+    plant, parts = _hydroelastic_parts(scenario)
+    assert plant.get_contact_model() == ContactModel.kHydroelasticWithFallback
+    head_wall = "wall_plus_collision" if scenario.reader.head_wall > 0 else "wall_minus_collision"
+    assert parts == {name: name == head_wall for name in
+                     ("base_collision", "wall_minus_collision", "wall_plus_collision", "board_collision")}
+    _, default_parts = _hydroelastic_parts(load_scenario())
+    assert all(default_parts.values()) and set(default_parts) == set(parts)
+
+
+def test_fast_point_walls_jams_the_floor_in_point_contact_where_the_default_is_hydroelastic():
+    walls = run_abuse(load_scenario(POINT_WALLS), "floor-jam").summary
+    default = run_abuse(load_scenario(), "floor-jam").summary
+    assert walls["point_contact_steps"] > 0 and walls["hydroelastic_contact_steps"] == 0
+    assert default["hydroelastic_contact_steps"] > 0 and default["point_contact_steps"] == 0
+
+
+def test_the_check_passes_the_default_abuse_overlap_and_fails_a_much_softer_reader():
+    soft = load_scenario(overrides=[MUCH_SOFTER_READER])
+    result = run_checks([Mode("default", load_scenario()), Mode("soft reader", soft)], groups=["abuse"], repeats=0,
+                        progress=False, abuse_cases=["hard-wall-press"])
+    default, bad = result["modes"]["default"], result["modes"]["soft reader"]
+    assert default["passed"] and [c.name for c in default["checks"]] == ["hard-wall-press overlap"]
+    assert not bad["passed"] and bad["failed"] == ["hard-wall-press overlap"]
+    assert default["slot_cost"] is None  # not timed with repeats=0
+
+
+def test_the_abuse_check_reads_its_bound_from_the_scenario():
+    # The same press, judged with a card half as thick (its bound, t / 2, halves too): the check must fail.
+    thin = load_scenario(overrides=["card.thickness=0.00038"])
+    [check] = abuse_checks(load_scenario(), ["hard-wall-press"])
+    assert check.passed and check.bound == "< 0.38 mm"
+    [thin_check] = abuse_checks(thin, ["hard-wall-press"])
+    assert thin_check.bound == "< 0.19 mm"
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["--candidate", "no/such/file.yaml"], "--candidate"),
+    (["--groups", "abuse,bogus"], "--groups"),
+    (["--repeats", "-1"], "--repeats"),
+])
+def test_bad_input_exits_2_naming_the_option(argv, option):
+    result = subprocess.run([sys.executable, str(SCRIPT), *argv], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert option in result.stderr and result.stdout == ""
+
+
+def test_a_candidate_with_a_bad_key_exits_2_naming_the_field(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("reader:\n  point_contact: everywhere\n")
+    result = subprocess.run([sys.executable, str(SCRIPT), "--candidate", str(bad)], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 2 and "reader.point_contact" in result.stderr, result.stderr
