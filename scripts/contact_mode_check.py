@@ -7,7 +7,7 @@ cost of bench_sim's case (b) per mode in the same run (the machinery: cardswipe_
 
     python scripts/contact_mode_check.py                       # default + scenarios/fast-point-*.yaml, ~5 min
     python scripts/contact_mode_check.py --candidate my.yaml --groups abuse,swipe --repeats 1
-    python scripts/contact_mode_check.py --json > check.json
+    python scripts/contact_mode_check.py --json > check.json --markdown check.md
 
 Exit status 1 if the default scenario fails any check (a candidate's failures are findings), 2 on bad input.
 """
@@ -47,6 +47,7 @@ def main(argv=None) -> int:
                         help=f"which checks (default: all of {','.join(GROUPS)})")
     parser.add_argument("--repeats", type=int, default=2, help="timed runs of (b) per mode, interleaved (0: none)")
     parser.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
+    parser.add_argument("--markdown", type=Path, metavar="FILE.md", help="also write the tables to this file")
     args = parser.parse_args(argv)
     if args.repeats < 0:
         parser.exit(2, "contact_mode_check: --repeats: expected an integer >= 0\n")
@@ -54,6 +55,8 @@ def main(argv=None) -> int:
     for path in candidates:
         if not path.is_file():
             parser.exit(2, f"contact_mode_check: --candidate {path}: expected an existing scenario file\n")
+    if args.markdown is not None and not args.markdown.parent.is_dir():
+        parser.exit(2, f"contact_mode_check: --markdown {args.markdown}: its folder does not exist\n")
     try:
         modes = load_modes(candidates)
     except ScenarioError as error:
@@ -66,6 +69,8 @@ def main(argv=None) -> int:
     else:
         print(f"command: {command.strip()}")
         print(markdown(result))
+    if args.markdown is not None:
+        args.markdown.write_text(f"command: {command.strip()}\n\n{markdown(result)}\n")
     default = result["modes"]["default"]
     if not default["passed"]:
         print(f"contact_mode_check: the default scenario fails: {'; '.join(default['failed'])}", file=sys.stderr)

@@ -78,11 +78,10 @@ def test_the_check_passes_the_default_abuse_overlap_and_fails_a_much_softer_read
 
 
 def test_the_abuse_check_reads_its_bound_from_the_scenario():
-    # The same press, judged with a card half as thick (its bound, t / 2, halves too): the check must fail.
-    thin = load_scenario(overrides=["card.thickness=0.00038"])
+    # Face-on, the bound is the card's mid-plane, t / 2: for a card half as thick it halves.
     [check] = abuse_checks(load_scenario(), ["hard-wall-press"])
     assert check.passed and check.bound == "< 0.38 mm"
-    [thin_check] = abuse_checks(thin, ["hard-wall-press"])
+    [thin_check] = abuse_checks(load_scenario(overrides=["card.thickness=0.00038"]), ["hard-wall-press"])
     assert thin_check.bound == "< 0.19 mm"
 
 

@@ -71,6 +71,9 @@ class Check:
     value: str
     bound: str
 
+    def __post_init__(self):
+        object.__setattr__(self, "passed", bool(self.passed))  # a numpy bool would be a string in the JSON
+
     def row(self) -> str:
         return f"| {self.group} | {self.name} | {'pass' if self.passed else 'FAIL'} | {self.value} | {self.bound} |"
 
@@ -267,7 +270,15 @@ def markdown(result: Dict) -> str:
         lines.append(f"| {name}{'' if entry['source'] is None else ' (' + Path(entry['source']).name + ')'} | "
                      f"{cost_text[0]} | {cost_text[1]} | {passed}/{len(entry['checks'])} |")
     for name, entry in result["modes"].items():
-        lines += ["", f"**{name}**" + ("" if entry["source"] is None else f" (`{entry['source']}`)"), "",
+        lines += ["", f"**{name}**" + ("" if entry["source"] is None else f" (`{_shown(entry['source'])}`)"), "",
                   "| group | check | verdict | measured | bound |", "|---|---|---|---|---|"]
         lines += [c.row() for c in entry["checks"]]
     return "\n".join(lines)
+
+
+def _shown(path: str) -> str:
+    """A scenario file relative to the repository when it is in it (the docs' tables), else as given."""
+    try:
+        return str(Path(path).resolve().relative_to(SCENARIOS_DIR.parent))
+    except ValueError:
+        return path
