@@ -5,7 +5,7 @@ For the default scenario and each candidate scenario file, on the real plant: th
 gentle slide's peak force and bends, the wall-detection latencies, a scripted `cardswipe swipe` read, and the
 cost of bench_sim's case (b) per mode in the same run (the machinery: cardswipe_drake/benchmarks/contact_mode_check.py).
 
-    python scripts/contact_mode_check.py                       # default + scenarios/fast-point-*.yaml, ~5 min
+    python scripts/contact_mode_check.py                       # default + scenarios/fast-point-*.yaml, ~2 min
     python scripts/contact_mode_check.py --candidate my.yaml --groups abuse,swipe --repeats 1
     python scripts/contact_mode_check.py --json > check.json --markdown check.md
 

@@ -18,6 +18,7 @@ from cardswipe_drake.station.build import add_models
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "contact_mode_check.py"
 POINT = SCENARIOS / "fast-point-contact.yaml"
+POINT_STIFF = SCENARIOS / "fast-point-contact-stiff.yaml"
 POINT_WALLS = SCENARIOS / "fast-point-walls.yaml"
 # A reader 1000 times softer than the default's 3e8 Pa: the card's face sinks past its mid-plane into the wall.
 MUCH_SOFTER_READER = "reader.hydroelastic_modulus=3e5"
@@ -39,14 +40,21 @@ def _hydroelastic_parts(scenario):
 
 
 def test_the_candidates_are_the_packaged_scenario_files_and_never_the_default():
-    assert set(CANDIDATES) == {POINT, POINT_WALLS}
+    assert set(CANDIDATES) == {POINT, POINT_STIFF, POINT_WALLS}
     default = load_scenario()
     assert default.plant.contact_model == "hydroelastic_with_fallback" and default.reader.point_contact == "none"
 
 
-def test_fast_point_contact_selects_point_contact_on_the_plant():
-    plant, _ = _hydroelastic_parts(load_scenario(POINT))
+@pytest.mark.parametrize("path", [POINT, POINT_STIFF])
+def test_fast_point_contact_selects_point_contact_on_the_plant(path):
+    plant, _ = _hydroelastic_parts(load_scenario(path))
     assert plant.get_contact_model() == ContactModel.kPoint
+
+
+def test_fast_point_contact_stiff_turns_off_the_near_rigid_regularisation_only():
+    stiff, point = load_scenario(POINT_STIFF).plant, load_scenario(POINT).plant
+    assert stiff.sap_near_rigid_threshold == 0.0 and point.sap_near_rigid_threshold > 0.0
+    assert stiff.contact_model == point.contact_model == "point"
 
 
 def test_fast_point_walls_leaves_only_the_head_wall_hydroelastic():

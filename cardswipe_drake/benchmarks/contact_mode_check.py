@@ -50,7 +50,8 @@ from cardswipe_drake.scenario import Scenario, load_scenario, with_station
 from cardswipe_drake.station.build import build_station
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
-CANDIDATES = (SCENARIOS_DIR / "fast-point-contact.yaml", SCENARIOS_DIR / "fast-point-walls.yaml")
+CANDIDATES = tuple(SCENARIOS_DIR / name for name in ("fast-point-contact.yaml", "fast-point-contact-stiff.yaml",
+                                                      "fast-point-walls.yaml"))
 CALIBRATION_SAMPLES = 8000  # as tests/test_detection_physics.py (the paper: 37790)
 # tests/test_detection_physics.py's bounds.
 LATENCY_BOUND_MS = 20.0
