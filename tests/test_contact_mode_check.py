@@ -82,6 +82,8 @@ def test_the_check_passes_the_default_abuse_overlap_and_fails_a_much_softer_read
     default, bad = result["modes"]["default"], result["modes"]["soft reader"]
     assert default["passed"] and [c.name for c in default["checks"]] == ["hard-wall-press overlap"]
     assert not bad["passed"] and bad["failed"] == ["hard-wall-press overlap"]
+    [soft_check] = bad["checks"]
+    assert "no real press" not in soft_check.value and "exploded" not in soft_check.value  # the overlap failed
     assert default["slot_cost"] is None  # not timed with repeats=0
 
 
