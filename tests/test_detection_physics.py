@@ -29,7 +29,11 @@ import pytest
 
 from cardswipe_drake.detection.calibration import PAUSE, calibrate, calibration_moves, record_free_space, start_move
 from cardswipe_drake.detection.background_model import BackgroundModel
-from cardswipe_drake.runs.physics_cases import WALL_SLIDE_ACROSS_MM, offline_latency_ms, slide_into_wall
+# The bounds (issue 3, section 6; the press's) are runs/physics_cases.py's, which scripts/contact_mode_check.py
+# applies to other contact settings.
+from cardswipe_drake.runs.physics_cases import (EARLIEST_MS, LATENCY_BOUND_MS, PRESS_BEND_BOUND_DEG,
+                                                PRESS_LATENCY_BOUND_MS, WALL_SLIDE_ACROSS_MM, offline_latency_ms,
+                                                slide_into_wall)
 from cardswipe_drake.scenario import load_scenario, with_station
 from cardswipe_drake.station.sensing import SIGNAL_PORTS
 from cardswipe_drake.tasks import CARD_SWIPE
@@ -41,10 +45,6 @@ from cardswipe_drake.runs.swipe import swipe
 CALIBRATION_SAMPLES = 8000  # 16 s of mid-air moves (the paper: 37790)
 HELD_OUT_SAMPLES = 4000
 HELD_OUT_SEED = 1  # the calibration uses the scenario's seed, 0
-LATENCY_BOUND_MS = 20.0  # issue 3, section 6
-# A first flag more than this before the 0.5 N "first contact" is not a detection of the wall: the seated card
-# rests on the head with 0.02-0.05 N before the slide, and a wall's force passes 0.1 N a few ms before 0.5 N.
-EARLIEST_MS = -10.0
 ACROSS_MM = WALL_SLIDE_ACROSS_MM
 
 
@@ -119,8 +119,8 @@ def test_in_the_diagram_a_slow_press_into_the_head_wall_stops_before_the_card_be
     station = build_station(with_station(scenario, oracle=False), detector=model)
     summary = run_plan(station, plan_motion(station, "press-wall"))
     assert summary["constrained"] and summary["move_stopped"]
-    assert 0.0 <= summary["detection_latency_ms"] <= 60.0, summary["detection_latency_ms"]
-    assert max(summary["max_bend_deg"].values()) < 2.0, summary["max_bend_deg"]
+    assert 0.0 <= summary["detection_latency_ms"] <= PRESS_LATENCY_BOUND_MS, summary["detection_latency_ms"]
+    assert max(summary["max_bend_deg"].values()) < PRESS_BEND_BOUND_DEG, summary["max_bend_deg"]
 
 
 @pytest.fixture(scope="module")

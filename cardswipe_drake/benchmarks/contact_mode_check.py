@@ -42,8 +42,9 @@ from cardswipe_drake.detection.calibration import calibrate
 from cardswipe_drake.detection.comparison import score_case
 from cardswipe_drake.detection.comparison_cases import default_cases
 from cardswipe_drake.detection.comparison_runs import trace_case
-from cardswipe_drake.runs.physics_cases import (ABUSE_CASES, WALL_SLIDE_ACROSS_MM, offline_latency_ms, run_abuse,
-                                                slide_into_wall)
+from cardswipe_drake.runs.physics_cases import (ABUSE_CASES, EARLIEST_MS, LATENCY_BOUND_MS, PRESS_BEND_BOUND_DEG,
+                                                PRESS_LATENCY_BOUND_MS, WALL_SLIDE_ACROSS_MM, offline_latency_ms,
+                                                run_abuse, slide_into_wall)
 from cardswipe_drake.runs.simulation import SwipeRequest, plan_motion, plan_sequencer_slide, run_plan
 from cardswipe_drake.runs.swipe import swipe
 from cardswipe_drake.scenario import Scenario, load_scenario, with_station
@@ -53,11 +54,6 @@ SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "scenarios"
 CANDIDATES = tuple(SCENARIOS_DIR / name for name in ("fast-point-contact.yaml", "fast-point-contact-stiff.yaml",
                                                       "fast-point-walls.yaml"))
 CALIBRATION_SAMPLES = 8000  # as tests/test_detection_physics.py (the paper: 37790)
-# tests/test_detection_physics.py's bounds.
-LATENCY_BOUND_MS = 20.0
-EARLIEST_MS = -10.0
-PRESS_LATENCY_BOUND_MS = 60.0
-PRESS_BEND_BOUND_DEG = 2.0
 GROUPS = ("abuse", "gentle", "detection", "walls", "swipe")
 
 

@@ -24,6 +24,15 @@ ABUSE_HOLD_TIME = 0.3  # s held at its end, pressing
 # The sequencer's slide starts from the card's edge 1 mm above the floor, at the entry end.
 INSERT_HOVER = 1.0e-3  # m
 WALL_SLIDE_ACROSS_MM = 15.0  # the slide's end aimed this far across the gap: the card is forced out unstopped
+# Issue 3 section 6: a wall is flagged at most this long after the first contact (0.5 N).
+LATENCY_BOUND_MS = 20.0
+# A first flag more than this before the 0.5 N "first contact" is not a detection of the wall: the seated card
+# rests on the head with 0.02-0.05 N before the slide, and a wall's force passes 0.1 N a few ms before 0.5 N.
+EARLIEST_MS = -10.0
+# The slow 8 mm press (plan_motion's press-wall) creeps from 0.5 N to 1 N in 40 ms, so its latency measures the
+# threshold more than the reaction: the bend at the stop is what protects the card (tests/test_detection_physics).
+PRESS_LATENCY_BOUND_MS = 60.0
+PRESS_BEND_BOUND_DEG = 2.0
 
 
 def abuse_path(scenario: Scenario, abuse: str) -> Tuple[np.ndarray, np.ndarray]:
