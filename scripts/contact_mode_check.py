@@ -8,6 +8,7 @@ cost of bench_sim's case (b) per mode in the same run (the machinery: cardswipe_
     python scripts/contact_mode_check.py                       # default + scenarios/fast-point-*.yaml, ~2 min
     python scripts/contact_mode_check.py --candidate my.yaml --groups abuse,swipe --repeats 1
     python scripts/contact_mode_check.py --json > check.json --markdown check.md
+    python scripts/contact_mode_check.py --set reader.gap=0.0014   # every mode, the default too, at another gap
 
 Exit status 1 if the default scenario fails any check (a candidate's failures are findings), 2 on bad input.
 """
@@ -45,6 +46,8 @@ def main(argv=None) -> int:
                              + ", ".join(f"scenarios/{p.name}" for p in CANDIDATES) + ")")
     parser.add_argument("--groups", type=_groups, default=list(GROUPS),
                         help=f"which checks (default: all of {','.join(GROUPS)})")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="scenario override for every mode, the default included (repeatable)")
     parser.add_argument("--repeats", type=int, default=2, help="timed runs of (b) per mode, interleaved (0: none)")
     parser.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     parser.add_argument("--markdown", type=Path, metavar="FILE.md", help="also write the tables to this file")
@@ -58,7 +61,7 @@ def main(argv=None) -> int:
     if args.markdown is not None and not args.markdown.parent.is_dir():
         parser.exit(2, f"contact_mode_check: --markdown {args.markdown}: its folder does not exist\n")
     try:
-        modes = load_modes(candidates)
+        modes = load_modes(candidates, args.set)
     except ScenarioError as error:
         parser.exit(2, f"contact_mode_check: {error}\n")
     result = run_checks(modes, args.groups, args.repeats, progress=True)

@@ -2,6 +2,7 @@
 plant, and scripts/contact_mode_check.py's machinery passes the default's abuse overlap and fails a bad setting.
 The whole check (every group, every mode) is a script run, not a test: docs/fast_contact.md has its table."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -99,6 +100,7 @@ def test_the_abuse_check_reads_its_bound_from_the_scenario():
     (["--candidate", "no/such/file.yaml"], "--candidate"),
     (["--groups", "abuse,bogus"], "--groups"),
     (["--repeats", "-1"], "--repeats"),
+    (["--set", "reader.no_such_key=1"], "reader.no_such_key"),
 ])
 def test_bad_input_exits_2_naming_the_option(argv, option):
     result = subprocess.run([sys.executable, str(SCRIPT), *argv], capture_output=True, text=True, timeout=120)
@@ -112,3 +114,15 @@ def test_a_candidate_with_a_bad_key_exits_2_naming_the_field(tmp_path):
     result = subprocess.run([sys.executable, str(SCRIPT), "--candidate", str(bad)], capture_output=True, text=True,
                             timeout=120)
     assert result.returncode == 2 and "reader.point_contact" in result.stderr, result.stderr
+
+
+def test_the_script_exits_1_when_the_default_fails_a_check():
+    # --set applies to every mode, the default included: a reader 1000 times softer fails the default's wall press.
+    result = subprocess.run([sys.executable, str(SCRIPT), "--set", MUCH_SOFTER_READER, "--groups", "abuse",
+                             "--repeats", "0", "--candidate", str(POINT_WALLS), "--json"],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 1, result.stderr
+    assert "the default scenario fails: hard-wall-press overlap" in result.stderr
+    modes = json.loads(result.stdout)["modes"]
+    assert not modes["default"]["passed"] and "hard-wall-press overlap" in modes["default"]["failed"]
+    assert set(modes) == {"default", "fast-point-walls"}

@@ -82,11 +82,12 @@ class Mode:
     source: Optional[str] = None  # the scenario file, None for the default
 
 
-def load_modes(candidates: Sequence[Path]) -> List[Mode]:
-    """The default scenario, then each candidate file (ScenarioError names a bad one)."""
-    modes = [Mode("default", load_scenario())]
+def load_modes(candidates: Sequence[Path], overrides: Sequence[str] = ()) -> List[Mode]:
+    """The default scenario, then each candidate file, each with the `overrides` (--set) on top (ScenarioError
+    names a bad file or key)."""
+    modes = [Mode("default", load_scenario(None, list(overrides)))]
     for path in candidates:
-        modes.append(Mode(Path(path).stem, load_scenario(Path(path)), str(path)))
+        modes.append(Mode(Path(path).stem, load_scenario(Path(path), list(overrides)), str(path)))
     return modes
 
 
