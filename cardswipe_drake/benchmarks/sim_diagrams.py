@@ -19,6 +19,7 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 from pydrake.common import RandomGenerator
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.controllers import InverseDynamicsController
@@ -49,6 +50,7 @@ class Variant:
     name: str
     overrides: Tuple[str, ...] = ()
     board_collision: bool = True
+    robot_collision: bool = True  # False: the arm's and hand's geometry filtered against the whole world
     card_resolution_hint: Optional[float] = None  # m; world/card.py uses 1.0
     reader_resolution_hint: Optional[float] = None  # m; world/workcell.py uses 1.0
     controller: str = "station"  # station.controller's; or "idc_euler" / "idc_rk3": the InverseDynamicsController
@@ -80,6 +82,8 @@ VARIANTS = (
     Variant("sap_near_rigid_threshold=0", ("sap_near_rigid_threshold=0",)),
     Variant("sap_near_rigid_threshold=0.1", ("sap_near_rigid_threshold=0.1",)),
     Variant("no board collision", board_collision=False, note="the board is 9 mm behind the slot floor"),
+    Variant("no arm/hand collision", robot_collision=False,
+            note="the arm's and hand's geometry filtered against everything: they never touch the reader here"),
     Variant("controller IDC + Euler (before)", controller="idc_euler",
             note="the InverseDynamicsController: its unused integral is continuous state (main before this)"),
     Variant("controller IDC + RK3 (Simulator default)", controller="idc_rk3"),
@@ -154,6 +158,14 @@ def geometry_patches(variant: Variant):
          workcell_module._add_box) = saved
 
 
+def _exclude_robot_from_world(plant, scene_graph, robot):
+    robot_ids = [geometry for instance in (robot.wam, robot.hand) for body in plant.GetBodyIndices(instance)
+                 for geometry in plant.GetCollisionGeometriesForBody(plant.get_body(body))]
+    everything = scene_graph.model_inspector().GetAllGeometryIds()
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeBetween(GeometrySet(robot_ids), GeometrySet(everything)))
+
+
 def _add_controller(builder, scenario: Scenario, control_plant, variant: Variant):
     """(estimated_state input, desired_state input, desired_acceleration input, torque output)."""
     k = scenario.controller
@@ -188,6 +200,8 @@ def build_bench_diagram(scenario: Scenario, plan, variant: Variant = DEFAULT, fr
         robot, models = add_models(plant, scenario)
     plant.Finalize()
     exclude_robot_object_collisions(plant, scene_graph, robot, models.object)
+    if not variant.robot_collision:
+        _exclude_robot_from_world(plant, scene_graph, robot)
     hold_object_joints(builder, plant, models.object)
     parts = StationParts(plant=plant, scene_graph=scene_graph, scenario=scenario, wam=robot.wam, hand=robot.hand,
                          models=models)
