@@ -330,6 +330,9 @@ def scenario_from_yaml(text: str, where: str = "YAML text") -> Scenario:
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario {where}: the top level is {_plain_kind(data)}; expected a mapping of "
                             "scenario keys")
+    if any(key in data for key in LEGACY_PLANT_KEYS):  # written before the plant section (a run's stored text)
+        data = _moved_into_plant(data, where)
+        text = yaml.safe_dump(data)
     _check_tree(data, Scenario(), "", where)
     scenario = _load_yaml(Scenario, data=text, defaults=Scenario(), where=where)
     validate(scenario)

@@ -308,6 +308,22 @@ def test_an_existing_folder_is_never_overwritten_without_resume(tmp_path):
         assert store.completed(detector.key) == [0, 1]
 
 
+def test_a_folder_whose_stored_scenario_says_the_same_in_older_words_resumes(tmp_path):
+    """A run folder stores its scenario as text; a folder written before the plant section (time_step at the
+    top level) holds the same scenario as today's text, so it continues; a different value does not."""
+    both = CONDITIONS["exp1/both"]
+    older_words = "time_step: 0.002\n" + SCENARIO
+    run_conditions([both], 2, 11, 1, tmp_path, False, FACTORY, progress=False, scenario_yaml=older_words)
+    run(tmp_path, [both], trials=3, resume=True)
+    with TrialStore.open_folder(tmp_path) as store:
+        assert store.completed(both.key) == [0, 1, 2]
+    before = stored_rows(tmp_path)
+    with pytest.raises(ExperimentError, match="scenario"):
+        run_conditions([both], 4, 11, 1, tmp_path, True, FACTORY, progress=False,
+                       scenario_yaml=SCENARIO.replace("0.0015", "0.0016"))
+    assert stored_rows(tmp_path) == before
+
+
 def test_summary_csv_report_replays_and_progress(tmp_path, capsys):
     conditions = [CONDITIONS["exp1/detector"], CONDITIONS["exp2/bottom-up"]]
     summary = run(tmp_path, conditions, trials=5, record_every=2, progress=True)

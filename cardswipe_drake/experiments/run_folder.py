@@ -17,6 +17,7 @@ from cardswipe_drake.experiments.trial_runner import is_error
 from cardswipe_drake.experiments.records import (
     DB_FILENAME, META_SCENARIO_YAML, META_SEEDS, RecordsInputError, TrialStore, to_json, run_metadata)
 from cardswipe_drake.experiments.conditions import Condition, ExperimentError
+from cardswipe_drake.scenario import ScenarioError, scenario_from_yaml
 
 
 LOCK_FILENAME = "trials.sqlite.lock"
@@ -105,6 +106,18 @@ def _first_difference(stored: str, expected: str) -> str:
     return ""
 
 
+def _same_scenario(stored, requested) -> bool:
+    """Whether two scenario texts say the same: a run folder stores its scenario as text, and the text a version
+    of the package writes for the same scenario changes when sections are added (the defaults they hold are the
+    same). Unreadable text is not the same."""
+    if not isinstance(stored, str) or not isinstance(requested, str):
+        return False
+    try:
+        return scenario_from_yaml(stored, "stored in the run folder") == scenario_from_yaml(requested, "requested")
+    except ScenarioError:
+        return False
+
+
 def _check_run_matches(store: TrialStore, out_dir: Path, expected: Mapping) -> None:
     stored = store.meta()
     hints = {META_SCENARIO_YAML: "scenario", META_SEEDS: "--seed",
@@ -112,6 +125,8 @@ def _check_run_matches(store: TrialStore, out_dir: Path, expected: Mapping) -> N
     for key, value in expected.items():
         if stored.get(key) == value:
             continue
+        if key == META_SCENARIO_YAML and _same_scenario(stored.get(key), value):
+            continue  # the same scenario in other words (e.g. stored before the task, station and plant sections)
         detail = (_first_difference(stored.get(key, ""), value) if key == META_SCENARIO_YAML
                   else f": stored {stored.get(key)!r}, requested {value!r}")
         raise ExperimentError(
