@@ -22,9 +22,10 @@ READER_MODEL_NAME = "card_reader"
 FIXTURE_MODEL_NAME = "fixture"
 _BODY_GREY = np.array([0.25, 0.25, 0.28, 1.0])
 _HEAD_GOLD = np.array([0.85, 0.65, 0.15, 1.0])
-_BOARD_WOOD = np.array([0.72, 0.58, 0.40, 1.0])
-_BOARD_THICKNESS = 0.018
-_BOARD_SIZE = 0.40
+# The board the fixture is mounted on (the key-lock task's locks sit on the same board).
+BOARD_WOOD = np.array([0.72, 0.58, 0.40, 1.0])
+BOARD_THICKNESS = 0.018  # m
+BOARD_SIZE = 0.40  # m
 
 
 @dc.dataclass(frozen=True)
@@ -81,8 +82,8 @@ def add_workcell(plant: MultibodyPlant, config: ReaderConfig) -> Workcell:
     fixture = plant.AddModelInstance(FIXTURE_MODEL_NAME)
     board = plant.AddRigidBody("board", fixture)
     plant.WeldFrames(plant.world_frame(), board.body_frame(), X_WR)
-    z_board = config.depth - config.body_height - _BOARD_THICKNESS / 2
-    _add_box(plant, board, "board", (_BOARD_SIZE, _BOARD_SIZE, _BOARD_THICKNESS), (0.0, 0.0, z_board), _BOARD_WOOD,
+    z_board = config.depth - config.body_height - BOARD_THICKNESS / 2
+    _add_box(plant, board, "board", (BOARD_SIZE, BOARD_SIZE, BOARD_THICKNESS), (0.0, 0.0, z_board), BOARD_WOOD,
              config)
     return Workcell(reader=reader, fixture=fixture, X_WR=X_WR, X_WH=X_WR @ X_RH)
 

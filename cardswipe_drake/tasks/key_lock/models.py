@@ -26,6 +26,7 @@ from pydrake.multibody.tree import (ModelInstanceIndex, PdControllerGains, Revol
                                     UnitInertia, WeldJoint)
 
 from cardswipe_drake.tasks.key_lock.config import KeyBlankConfig, KeyConfig, KeyLockConfig, LockConfig, LockPlacement
+from cardswipe_drake.world.workcell import BOARD_SIZE, BOARD_THICKNESS, BOARD_WOOD
 
 KEY_MODEL_NAME = "key"
 PLUG_JOINT = "plug_joint"
@@ -33,10 +34,7 @@ BLADE_WELD = "key_blade_weld"
 _BRASS = np.array([0.80, 0.66, 0.30, 1.0])
 _STEEL = np.array([0.55, 0.56, 0.60, 1.0])
 _CUT = np.array([0.25, 0.2, 0.1, 1.0])
-_BOARD_WOOD = np.array([0.72, 0.58, 0.40, 1.0])
 _HOUSING_HALF = 15.0e-3  # m: the housing's face, 30 x 30 mm
-_BOARD_THICKNESS = 0.018
-_BOARD_SIZE = 0.40
 
 
 @dc.dataclass(frozen=True)
@@ -158,8 +156,8 @@ def add_lock(plant: MultibodyPlant, config: KeyLockConfig, placement: LockPlacem
                      ("housing_minus", (2 * R, S - R, L), (0.0, -(S + R) / 2, -L / 2)),
                      ("housing_plus", (2 * R, S - R, L), (0.0, (S + R) / 2, -L / 2))]
     if with_board:
-        housing_boxes.append(("board", (_BOARD_SIZE, _BOARD_SIZE, _BOARD_THICKNESS),
-                              (0.0, 0.0, -L - _BOARD_THICKNESS / 2)))
+        housing_boxes.append(("board", (BOARD_SIZE, BOARD_SIZE, BOARD_THICKNESS),
+                              (0.0, 0.0, -L - BOARD_THICKNESS / 2)))
     plug_boxes = keyway_boxes(lock, blank)
     plug_mass = lock.density * np.pi * R * R * L
     plug = plant.AddRigidBody("lock_plug", instance, SpatialInertia(
@@ -173,7 +171,7 @@ def add_lock(plant: MultibodyPlant, config: KeyLockConfig, placement: LockPlacem
     for body, boxes, colour in ((housing, housing_boxes, _STEEL), (plug, plug_boxes, _BRASS)):
         for name, size, centre in boxes:
             X = RigidTransform(np.asarray(centre, dtype=float))
-            shown = _BOARD_WOOD if name == "board" else colour
+            shown = BOARD_WOOD if name == "board" else colour
             plant.RegisterVisualGeometry(body, X, Box(*size), f"{name}_visual", np.append(shown[:3], alpha))
             if lock.present:
                 plant.RegisterCollisionGeometry(body, X, Box(*size), f"{name}_collision", props)
