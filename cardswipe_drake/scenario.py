@@ -254,6 +254,10 @@ class SequencerConfig:
     # Bound on phase moves per sequence (returns not counted), so no condition can loop forever; 12 leaves
     # room for rule (2)'s ten failures in a row plus another attempt. Each constrained attempt costs about a
     # second of simulation (the move, the stop, the settle, the return), so the bound sets the run time.
+    # ASSUMED: the paper names no bound ("each phase can be attempted many times during a sequence"; a sequence
+    # ends when a slide completes, read or not). A sequence that reaches it ends unread (reason "bound"), so on
+    # regions where most moves are stopped the bound, not the reader, can decide the rate:
+    # studies/move-bound.yaml varies it.
     max_moves: int = 12
     consecutive_next_failures: int = 10  # rule (2): the next phase constrained this many times in a row
 

@@ -20,9 +20,11 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from cardswipe_drake.reader.oracle import CardReaderOracle, ReaderSegment
 from cardswipe_drake.reader.read_model import (INCOMPLETE, LOST_CONTACT, MISSED_SLOT, REVERSED, STOPPED, TOO_FAST, TOO_SLOW,
-                                               WRONG_ORIENTATION, ReadModel)
+                                               WRONG_ORIENTATION, ATTEMPT_SIZE, ReadModel)
 from cardswipe_drake.reader.stripe import ReaderSpec, ReaderSpecError, StripeSpec
-from cardswipe_drake.scenario import load_scenario
+from cardswipe_drake.scenario import load_scenario, with_station
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.tasks.card_swipe import oracle_capacity
 
 DT = 0.002
 STRIPE = StripeSpec()
@@ -540,3 +542,37 @@ def test_the_oracle_says_when_an_episode_has_more_passes_than_it_holds():
             assert oracle.GetOutputPort("successes").Eval(context)[0] == passes  # both directions read
     with pytest.raises(ReaderSpecError, match="max_attempts"):
         CardReaderOracle(STRIPE, SPEC, X_WR, RIGID_CARD, max_attempts=0)
+
+
+class DownAndBackRepeatedly(ScriptedCardPoses):
+    """DownAndBack over and over, one round trip a second: two passes a second."""
+
+    def X_WC(self, t):
+        phase = t % 1.0
+        x = self._x0 + self._speed * (phase if phase < 0.5 else 1.0 - phase)
+        return X_WR @ RigidTransform(self._R_RC, [x, Y_CARD, self._z])
+
+
+def test_the_card_tasks_oracle_holds_a_pass_on_every_move_of_the_longest_sequence():
+    # A sequence of max_moves phase moves has at most three moves per attempt (the attempt and two returns); here
+    # each of them is a full pass, which is more than any trial makes, and the task's oracle holds them all.
+    max_moves = 30
+    builder = DiagramBuilder()
+    source = builder.AddSystem(DownAndBackRepeatedly(R_RC_GOOD, x0=0.075, speed=-0.3))
+    oracle = builder.AddSystem(CardReaderOracle(STRIPE, SPEC, X_WR, RIGID_CARD,
+                                                max_attempts=oracle_capacity(max_moves)))
+    builder.Connect(source.get_output_port(), oracle.GetInputPort("body_poses"))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(3 * max_moves / 2 + 0.25)
+    context = oracle.GetMyContextFromRoot(simulator.get_context())
+    assert len(oracle.GetStatus(context).attempts) >= 3 * max_moves
+
+
+def test_the_card_tasks_oracle_grows_with_the_sequencers_bound():
+    # The station's oracle takes its capacity from sequencer.max_moves: its attempts table (the second discrete
+    # group, 2 + ATTEMPT_SIZE floats per pass) holds at least three passes per phase move.
+    for max_moves in (12, 200):
+        station = build_station(with_station(load_scenario(overrides=[f"sequencer.max_moves={max_moves}"]),
+                                             contact_monitor=False, inspection=False))
+        context = station.oracle.system.CreateDefaultContext()
+        assert context.get_discrete_state(1).size() >= 2 + ATTEMPT_SIZE * 3 * max_moves

@@ -45,12 +45,21 @@ class CardSwipeModels(TaskModels):
     workcell: Workcell = None
 
 
+def oracle_capacity(max_moves: int) -> int:
+    """The passes one trial's oracle must hold for a sequence of at most `max_moves` phase moves: each phase move
+    brings at most two returns, and a move commits at most one pass unless the card reverses on the head, so four
+    per phase move leaves room; never fewer than the oracle's own 64 (a short sequence's scripted swipes)."""
+    return max(64, 4 * int(max_moves))
+
+
 def card_reader_oracle(scenario: Scenario, models: CardSwipeModels) -> CardReaderOracle:
     """The card task's success oracle, not yet in a diagram (add_oracle adds and wires it; the benchmarks also time
-    it alone): the card's track, the scenario's reader at the plant's step, the card's segments, the head's body."""
+    it alone): the card's track, the scenario's reader at the plant's step, the card's segments, the head's body,
+    and room for the passes of the longest sequence the scenario allows (sequencer.max_moves)."""
     return CardReaderOracle(StripeSpec.from_config(scenario.card),
                             ReaderSpec.from_config(scenario.reader, period=scenario.time_step),
-                            models.workcell.X_WR, models.card.segments, head_body=models.workcell.head_body)
+                            models.workcell.X_WR, models.card.segments, head_body=models.workcell.head_body,
+                            max_attempts=oracle_capacity(scenario.sequencer.max_moves))
 
 
 class CardSwipeTask(Task):
