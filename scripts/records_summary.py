@@ -8,6 +8,11 @@
         per condition, each file side by side: successes, damaged trials, detector stops, moves, simulated s
     python scripts/records_summary.py phases runs/x/moves.csv
         per condition and phase (the moves export): phase moves, and how many the detector stopped
+    python scripts/records_summary.py completed docs/results/fidelity-friction/trials.csv
+        per condition (and sweep point): sequences that reached the move bound, those that completed (a slide
+        ran to its end, read or not), and the reads among the completed ones with a 95 % Wilson interval.
+        Without learning the attempts are independent, so reads/completed estimates the paper's per-sequence
+        rate whatever the bound (the paper's sequences always completed); damaged sequences count as neither.
 """
 
 import argparse
@@ -16,6 +21,7 @@ import sys
 from collections import defaultdict
 
 from cardswipe_drake.experiments.records import RecordsInputError, read_table_csv
+from cardswipe_drake.experiments.report import wilson_interval
 
 CLOCK_COLUMNS = {"wall_time_s", "completed_at"}
 
@@ -102,6 +108,27 @@ def phases(path: str) -> int:
     return 0
 
 
+COMPLETED_REASONS = ("read", "not_read")
+
+
+def completed(path: str) -> int:
+    groups = defaultdict(lambda: defaultdict(int))
+    for row in read_table_csv(path, "trials"):
+        g = groups[(row.get("point", ""), row["condition"])]
+        g["trials"] += 1
+        g[row["reason"]] += 1
+    for (point, condition), g in sorted(groups.items()):
+        done = sum(g[r] for r in COMPLETED_REASONS)
+        label = f"point {point} {condition}" if point != "" else condition
+        rate = ""
+        if done:
+            low, high = wilson_interval(g["read"], done)
+            rate = f" ({100 * g['read'] / done:.0f} %, [{100 * low:.0f}, {100 * high:.0f}])"
+        print(f"{label}: {g['trials']} sequences, {g['bound']} reached the bound, {g['damaged']} damaged, "
+              f"{done} completed, {g['read']}/{done} completed ones read{rate}")
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     verbs = parser.add_subparsers(dest="verb", required=True)
@@ -111,12 +138,15 @@ def main() -> int:
     p.add_argument("b")
     verbs.add_parser("outcomes").add_argument("csv", nargs="+")
     verbs.add_parser("phases").add_argument("csv")
+    verbs.add_parser("completed").add_argument("csv")
     args = parser.parse_args()
     try:
         if args.verb == "outcomes":
             return outcomes(args.csv)
         if args.verb == "phases":
             return phases(args.csv)
+        if args.verb == "completed":
+            return completed(args.csv)
         return first_read(args.csv) if args.verb == "first-read" else compare(args.a, args.b)
     except BrokenPipeError:  # piped into head
         return 0

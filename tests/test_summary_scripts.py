@@ -37,3 +37,25 @@ def test_mechanism_table_refuses_a_folder_without_a_sweep_store(tmp_path):
                            str(tmp_path / "exp2")], capture_output=True, text=True)
     assert done.returncode == 2
     assert "nothing" in done.stderr and "sweep.sqlite" in done.stderr
+
+
+TRIAL_COLUMNS = ["condition", "trial_index", "seed", "success", "read", "reason", "damaged", "bound_hit",
+                 "detector_firings", "n_moves", "max_bend_deg", "sim_time_s", "wall_time_s", "extra_json",
+                 "completed_at"]
+
+
+def test_completed_counts_the_reads_among_the_sequences_that_did_not_reach_the_bound(tmp_path):
+    # Five sequences: two reached the bound, one was damaged, two completed and one of them read.
+    path = tmp_path / "trials.csv"
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(TRIAL_COLUMNS)
+        for i, reason in enumerate(["bound", "read", "not_read", "bound", "damaged"]):
+            writer.writerow(["exp2/top-down", i, i, int(reason == "read"), int(reason == "read"), reason,
+                             int(reason == "damaged"), int(reason == "bound"), 3, 12, 1.0, 5.0, 1.0, "{}",
+                             "2026-12-22T00:00:00+00:00"])
+    out = subprocess.run([sys.executable, str(SCRIPTS / "records_summary.py"), "completed", str(path)],
+                         capture_output=True, text=True, check=True).stdout.splitlines()
+    # 1 of 2: 50 %, Wilson 95 % interval [9.5, 90.5] %.
+    assert out == ["exp2/top-down: 5 sequences, 2 reached the bound, 1 damaged, 2 completed, "
+                   "1/2 completed ones read (50 %, [9, 91])"]
