@@ -20,11 +20,11 @@ import time
 
 import numpy as np
 
+from cardswipe_drake.scenario import Scenario, apply_override
+from cardswipe_drake.station.build import build_station
 from cardswipe_drake.tasks.key_lock.calibration import calibrate
-from cardswipe_drake.tasks.key_lock.config import KeyLockScenario, load_key_lock_scenario, with_held_key
-from cardswipe_drake.tasks.key_lock.scripted import InsertTurn, run_insert_turn, SETTLE
-from cardswipe_drake.tasks.key_lock.station import build_key_lock_station
-from cardswipe_drake.scenario import apply_override
+from cardswipe_drake.tasks.key_lock.config import load_key_lock_scenario, with_held_key
+from cardswipe_drake.tasks.key_lock.scripted import SETTLE, InsertTurn, run_insert_turn
 
 CASES = {"right key, turn 90": ("key_a", InsertTurn(depth=0.028, turn_deg=90.0)),
          "wrong key, turn 90": ("key_b", InsertTurn(depth=0.028, turn_deg=90.0)),
@@ -33,9 +33,8 @@ KEEP = ("success", "reason", "depth_after_insert", "plug_angle_deg", "max_plug_a
         "max_twist", "max_bend_thin", "damage_reason")
 
 
-def scenario_at(time_step: float) -> KeyLockScenario:
-    s = load_key_lock_scenario("scenarios/key-lock.yaml")
-    return KeyLockScenario(base=apply_override(s.base, f"time_step={time_step}"), task=s.task)
+def scenario_at(time_step: float) -> Scenario:
+    return apply_override(load_key_lock_scenario("scenarios/key-lock.yaml"), f"time_step={time_step}")
 
 
 def outcomes(steps):
@@ -43,14 +42,14 @@ def outcomes(steps):
     for dt in steps:
         s = scenario_at(dt)
         for name, (key, request) in CASES.items():
-            r = run_insert_turn(build_key_lock_station(with_held_key(s, key)), request)
+            r = run_insert_turn(build_station(with_held_key(s, key)), request)
             rows.append(dict(case=name, time_step=dt, **{k: (round(r[k], 4) if isinstance(r[k], float) else r[k])
                                                          for k in KEEP}))
     return rows
 
 
 def cost(repeats: int):
-    station = build_key_lock_station(with_held_key(scenario_at(0.002), "key_a"))
+    station = build_station(with_held_key(scenario_at(0.002), "key_a"))
     request = InsertTurn(depth=0.028, turn_deg=90.0)
     best = None
     for _ in range(repeats):
@@ -76,7 +75,7 @@ def cost(repeats: int):
 def margin():
     scenario = scenario_at(0.002)
     model = calibrate(scenario, samples=5000)
-    station = build_key_lock_station(with_held_key(scenario, "key_a"))
+    station = build_station(with_held_key(scenario, "key_a"))
     rows = []
     for offset in ((0.0, 0.0), (1e-4, 0.0), (0.0, 1e-4)):
         request = InsertTurn(depth=0.028, turn_deg=90.0, offset=offset)

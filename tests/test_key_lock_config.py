@@ -17,18 +17,18 @@ from cardswipe_drake.tasks.key_lock.config import (KeyLockConfig, KeyLockConfigE
 from cardswipe_drake.tasks.key_lock.damage import KEY_BENT, KEY_TWISTED, PLUG_FORCED, damage_reason
 
 
-def test_the_scenario_file_loads_into_both_trees(tmp_path):
+def test_the_scenario_file_loads_into_the_scenario_and_its_key_lock_section(tmp_path):
     s = load_key_lock_scenario("scenarios/key-lock.yaml")
-    assert s.base.time_step == 0.002
-    assert [k.name for k in s.task.keys] == ["key_a", "key_b", "key_c"]
+    assert s.time_step == 0.002 and s.task == "key-lock"
+    assert [k.name for k in s.key_lock.keys] == ["key_a", "key_b", "key_c"]
     # Exactly one of the three keys fits each lock: its bitting is the lock's pinning.
-    assert [s.task.fits(k.name, "lock_1") for k in s.task.keys] == [True, False, False]
-    assert [s.task.fits(k.name, "lock_2") for k in s.task.keys] == [False, False, True]
+    assert [s.key_lock.fits(k.name, "lock_1") for k in s.key_lock.keys] == [True, False, False]
+    assert [s.key_lock.fits(k.name, "lock_2") for k in s.key_lock.keys] == [False, False, True]
     # A Scenario key and a task key in one file each reach their tree.
     f = tmp_path / "s.yaml"
     f.write_text("seed: 7\nlock: {keyway_clearance: 0.00015}\nheld_key: key_c\n")
     s = load_key_lock_scenario(f)
-    assert (s.base.seed, s.task.lock.keyway_clearance, s.task.held_key) == (7, 0.00015, "key_c")
+    assert (s.seed, s.key_lock.lock.keyway_clearance, s.key_lock.held_key) == (7, 0.00015, "key_c")
 
 
 @pytest.mark.parametrize("text, field", [
@@ -64,10 +64,10 @@ def test_a_bad_scenario_key_goes_through_the_package_checks(tmp_path):
 
 def test_task_overrides_and_mid_air():
     s = load_key_lock_scenario(task_overrides=["target_lock=lock_2"])
-    assert s.task.fits("key_c") and not s.task.fits("key_a")
+    assert s.key_lock.fits("key_c") and not s.key_lock.fits("key_a")
     with pytest.raises(KeyLockConfigError, match="lock.nope"):
         load_key_lock_scenario(task_overrides=["lock.nope=1"])
-    assert mid_air(s).task.lock.present is False and s.task.lock.present is True
+    assert mid_air(s).key_lock.lock.present is False and s.key_lock.lock.present is True
 
 
 def test_blade_bending_limit_is_the_brass_blades_first_yield():
@@ -142,5 +142,5 @@ def test_hostile_values_are_refused_with_the_field_or_accepted(tmp_path_factory,
     except (KeyLockConfigError, ScenarioError) as e:
         assert name in str(e) or section in str(e) or "expected" in str(e)
         return
-    loaded = getattr(getattr(s.task, section), name)
+    loaded = getattr(getattr(s.key_lock, section), name)
     assert isinstance(loaded, float) and math.isfinite(loaded)

@@ -9,10 +9,10 @@ import pytest
 from cardswipe_drake.tasks.key_lock.calibration import calibrate
 from cardswipe_drake.tasks.key_lock.config import load_key_lock_scenario, with_held_key
 from cardswipe_drake.tasks.key_lock.scripted import InsertTurn, run_insert_turn
-from cardswipe_drake.tasks.key_lock.station import build_key_lock_station
+from cardswipe_drake.station.build import build_station
 
 SCENARIO = load_key_lock_scenario("scenarios/key-lock.yaml")
-FULL = SCENARIO.task.blank.blade_length
+FULL = SCENARIO.key_lock.blank.blade_length
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +22,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def right_key(model):
-    return build_key_lock_station(with_held_key(SCENARIO, "key_a"), detector=model)
+    return build_station(with_held_key(SCENARIO, "key_a"), detector=model)
 
 
 def test_the_right_key_opens_the_lock_unstopped(right_key):
@@ -35,7 +35,7 @@ def test_an_insert_aimed_at_the_lock_face_is_stopped_before_damage(right_key):
     # 3 mm across the keyway: the blade's tip meets the plug's face.
     r = run_insert_turn(right_key, InsertTurn(depth=FULL, turn_deg=90.0, offset=(0.0, 3e-3)))
     assert r["insert_stopped"] and r["depth_after_insert"] == 0.0
-    assert not r["damaged"] and r["max_bend_thin"] < 0.5 * SCENARIO.task.max_blade_bending()
+    assert not r["damaged"] and r["max_bend_thin"] < 0.5 * SCENARIO.key_lock.max_blade_bending()
 
 
 def test_a_key_turned_over_is_stopped_at_the_ward(right_key):
@@ -45,11 +45,11 @@ def test_a_key_turned_over_is_stopped_at_the_ward(right_key):
 
 def test_a_turn_with_the_wrong_key_is_stopped_before_damage(model):
     # Without the detector this turn twists the key past its rating (test_key_lock_physics).
-    station = build_key_lock_station(with_held_key(SCENARIO, "key_b"), detector=model)
+    station = build_station(with_held_key(SCENARIO, "key_b"), detector=model)
     r = run_insert_turn(station, InsertTurn(depth=FULL, turn_deg=90.0))
     assert not r["insert_stopped"] and r["turn_stopped"]
     assert not r["success"] and r["max_plug_angle_deg"] < 1.0
-    assert not r["damaged"] and r["max_twist"] < 0.5 * SCENARIO.task.key_damage.max_blade_torsion
+    assert not r["damaged"] and r["max_twist"] < 0.5 * SCENARIO.key_lock.key_damage.max_blade_torsion
 
 
 def test_a_turn_with_the_key_half_inserted_is_stopped_before_damage(right_key):

@@ -7,22 +7,22 @@ import pytest
 
 from cardswipe_drake.tasks.key_lock.config import load_key_lock_scenario, with_held_key
 from cardswipe_drake.tasks.key_lock.scripted import InsertTurn, run_insert_turn
-from cardswipe_drake.tasks.key_lock.station import build_key_lock_station
+from cardswipe_drake.station.build import build_station
 
 SCENARIO = load_key_lock_scenario("scenarios/key-lock.yaml")
-FULL = SCENARIO.task.blank.blade_length  # the shoulder on the face
+FULL = SCENARIO.key_lock.blank.blade_length  # the shoulder on the face
 
 
 @pytest.fixture(scope="module")
 def right_key_station():
-    assert SCENARIO.task.fits("key_a")
-    return build_key_lock_station(with_held_key(SCENARIO, "key_a"))
+    assert SCENARIO.key_lock.fits("key_a")
+    return build_station(with_held_key(SCENARIO, "key_a"))
 
 
 @pytest.fixture(scope="module")
 def wrong_key_station():
-    assert not SCENARIO.task.fits("key_b")  # key_b differs from the pinning in its last cut only
-    return build_key_lock_station(with_held_key(SCENARIO, "key_b"))
+    assert not SCENARIO.key_lock.fits("key_b")  # key_b differs from the pinning in its last cut only
+    return build_station(with_held_key(SCENARIO, "key_b"))
 
 
 def test_the_right_key_fully_inserted_turns_the_plug_and_opens_the_lock(right_key_station):
@@ -30,7 +30,7 @@ def test_the_right_key_fully_inserted_turns_the_plug_and_opens_the_lock(right_ke
     assert r["depth_after_insert"] > FULL - 0.3e-3  # the shoulder reached the face
     assert r["released"] and r["success"] and r["reason"] == "open"
     assert r["plug_angle_deg"] >= 80.0  # the threshold, on the plant's joint
-    assert abs(r["key_roll_deg"]) < SCENARIO.task.lock.jam_roll_deg  # turning with the plug, not jammed
+    assert abs(r["key_roll_deg"]) < SCENARIO.key_lock.lock.jam_roll_deg  # turning with the plug, not jammed
     assert not r["damaged"], r["damage_reason"]
     # Released, the plug turns freely: the blade's root carries under a tenth of the key's 2.5 N m rating
     # (the residual of the released PD is an added inertia, not a drag).
@@ -68,11 +68,11 @@ def test_the_keyway_admits_only_the_right_orientation(right_key_station):
 
 def test_each_lock_opens_with_its_own_key_only():
     # lock_2, 6 cm beside lock_1, is pinned for key_c; the anchors and the oracle follow the trial's lock.
-    assert SCENARIO.task.fits("key_c", "lock_2") and not SCENARIO.task.fits("key_a", "lock_2")
-    own = run_insert_turn(build_key_lock_station(with_held_key(SCENARIO, "key_c", "lock_2")),
+    assert SCENARIO.key_lock.fits("key_c", "lock_2") and not SCENARIO.key_lock.fits("key_a", "lock_2")
+    own = run_insert_turn(build_station(with_held_key(SCENARIO, "key_c", "lock_2")),
                           InsertTurn(depth=FULL, turn_deg=90.0))
     assert own["success"] and own["plug_angle_deg"] >= 80.0 and not own["damaged"]
-    other = run_insert_turn(build_key_lock_station(with_held_key(SCENARIO, "key_a", "lock_2")),
+    other = run_insert_turn(build_station(with_held_key(SCENARIO, "key_a", "lock_2")),
                             InsertTurn(depth=FULL, turn_deg=0.0))
     assert other["depth_after_insert"] > FULL - 0.3e-3 and not other["released"]
 

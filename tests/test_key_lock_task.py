@@ -17,7 +17,7 @@ from cardswipe_drake.tasks import KEY_LOCK, get_task
 from cardswipe_drake.tasks.key_lock import anchors as key_lock_anchors
 from cardswipe_drake.tasks.key_lock.conditions import FITS, KEY_LOCK_CONDITIONS
 from cardswipe_drake.tasks.key_lock.report import learned_table
-from cardswipe_drake.tasks.key_lock.task import key_lock_config
+from cardswipe_drake.tasks.key_lock.config import key_lock_section
 from cardswipe_drake.world.key_lock_config import KeyLockConfig
 from cardswipe_drake.world.poses import MAX_WAYPOINT_STEP, IkError
 
@@ -69,7 +69,7 @@ def test_the_variants_name_a_key_and_a_lock():
 
 def test_the_station_built_from_the_hooks_holds_the_plug_and_reports_success_and_damage():
     station = build_station(key_lock_scenario())
-    assert station.task is KEY_LOCK and key_lock_config(station.scenario) == KeyLockConfig()
+    assert station.task is KEY_LOCK and key_lock_section(station.scenario) == KeyLockConfig()
     for port in ("success", "reason", "damaged", "damage_reason", "task_damage"):
         assert station.diagram.HasOutputPort(port)
     assert not station.diagram.HasOutputPort("damage")  # the card's detail, which the runs read as bends

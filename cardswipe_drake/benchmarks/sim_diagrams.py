@@ -34,13 +34,15 @@ from cardswipe_drake.detection.detector import ConstraintDetector
 from cardswipe_drake.runs.simulation import SimulationDiverged
 from cardswipe_drake.scenario import Scenario, apply_override, with_station
 from cardswipe_drake.station.build import (add_models, build_station, exclude_robot_object_collisions,
-                                           hold_object_joints, make_control_plant, set_joint_damping)
+                                           hold_object_joints, make_control_plant)
 from cardswipe_drake.station.controller import add_wam_controller
 from cardswipe_drake.station.monitors import ContactMonitor
 from cardswipe_drake.station.motion import JointMoveSource
 from cardswipe_drake.station.sensing import add_torque_sensing
 from cardswipe_drake.tasks import get_task
 from cardswipe_drake.tasks.base import DamageHandles, OracleHandles, StationParts
+from cardswipe_drake.world.robot import set_joint_damping
+
 
 @dc.dataclass(frozen=True)
 class Variant:

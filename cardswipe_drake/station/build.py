@@ -42,7 +42,7 @@ from cardswipe_drake.tasks import get_task
 from cardswipe_drake.tasks.base import DamageHandles, OracleHandles, StationParts, Task, TaskModels
 from cardswipe_drake.tasks.card_swipe import CardSwipeModels
 from cardswipe_drake.world.card import X_GripCard, card_mass
-from cardswipe_drake.world.robot import WAM_HOME, WAM_JOINT_NAMES, add_wam_and_hand
+from cardswipe_drake.world.robot import WAM_HOME, add_wam_and_hand, set_joint_damping
 
 
 @dc.dataclass
@@ -154,12 +154,12 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
 
     # Sensing: the torque the WAM reports, the torque its model expects, their difference.
     # The expected torque's model is the controller's plus the arm's joint friction (sensing.expected_model_friction),
-    # so that the residual is what the plan's free-space motion does not explain; a task with its own control
-    # model (the key-lock task) keeps that one.
+    # so that the residual is what the plan's free-space motion does not explain.
     expected_model = control_plant
-    if (scenario.sensing.expected_model_friction and any(scenario.robot.joint_damping)
-            and task.make_control_plant(scenario) is None):
-        expected_model = make_control_plant(scenario, joint_damping=scenario.robot.joint_damping)
+    if scenario.sensing.expected_model_friction and any(scenario.robot.joint_damping):
+        damping = scenario.robot.joint_damping
+        expected_model = (task.make_control_plant(scenario, joint_damping=damping)
+                          or make_control_plant(scenario, joint_damping=damping))
     torques = add_torque_sensing(builder, expected_model, commanded, wam_state,
                                  moves.GetOutputPort("desired_acceleration"), scenario.sensing.torque_noise_std,
                                  scenario.time_step)
@@ -202,6 +202,7 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
                   move_status=moves.GetOutputPort("move_status"))
     if contacts is not None:
         logged["contact_stats"] = contacts.GetOutputPort("contact_stats")
+    logged.update(task.logged_ports(parts, oracle, damage))
     loggers = {name: LogVectorOutput(port, builder, scenario.time_step) for name, port in logged.items()}
 
     # Visualisation.
@@ -257,13 +258,6 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
                    expected_model=expected_model, scenario=scenario, task=task, models=models, wam=robot.wam, hand=robot.hand, move_source=moves,
                    damage=damage, loggers=loggers, oracle=oracle, detector=det, contact_monitor=contacts,
                    sequencer=sequencer, inspector=inspector, meshcat=meshcat)
-
-
-def set_joint_damping(plant: MultibodyPlant, wam: ModelInstanceIndex, damping) -> None:
-    """The WAM joints' viscous damping (N m s/rad, J1..J7; scenario robot.joint_damping: the motors' friction
-    reflected to the joints). Before Finalize; Drake integrates joint damping implicitly in the discrete step."""
-    for name, b in zip(WAM_JOINT_NAMES, damping, strict=True):
-        plant.GetJointByName(name, wam).set_default_damping(float(b))
 
 
 def make_control_plant(scenario: Scenario, joint_damping=None) -> MultibodyPlant:

@@ -155,9 +155,16 @@ class Task(abc.ABC):
         calibration's. By default the scenario's sequencer.move_duration."""
         return scenario.sequencer.move_duration
 
-    def make_control_plant(self, scenario) -> Optional[MultibodyPlant]:
-        """The controller's model of the arm and what it holds; None: station.build's (the card as one body)."""
+    def make_control_plant(self, scenario, joint_damping=None) -> Optional[MultibodyPlant]:
+        """The controller's model of the arm and what it holds; None: station.build's (the card as one body).
+        `joint_damping` (N m s/rad, J1..J7, or None): the joints' friction, for the expected torque's model."""
         return None
+
+    def logged_ports(self, station: StationParts, oracle: Optional[OracleHandles],
+                     damage: DamageHandles) -> Dict[str, OutputPort]:
+        """The task's own signals to log at the plant's rate beside the station's (name -> vector output port;
+        Station.logs returns them); none by default."""
+        return {}
 
     def exclude_collisions(self, plant: MultibodyPlant, scene_graph, models: TaskModels) -> None:
         """Collision filters within the task's fixtures, after Finalize (the robot and its object are the

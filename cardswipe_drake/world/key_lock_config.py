@@ -3,7 +3,7 @@ scenario's `key_lock` section (Scenario.key_lock, set when `task: key-lock`).
 
 It lives beside the package's Scenario rather than under tasks/ because scenario.py types its `key_lock`
 section with it, and tasks/ imports scenario.py: here it imports nothing of the package, so there is no cycle.
-tasks/key_lock/config.py re-exports it with the loader of the stage-1 files (KeyLockScenario).
+tasks/key_lock/config.py re-exports it with the loader of the task's flat files (a Scenario with this section).
 
 The sections: `lock`, `locks`, `target_lock`, `blank`, `keys`, `held_key`, `key_damage`, `key_anchors`,
 `key_moves`.

@@ -83,3 +83,10 @@ def add_wam_and_hand(
         robot_geometries = plant.CollectRegisteredGeometries(robot_bodies)
         scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(robot_geometries))
     return RobotInstances(wam=wam, hand=hand)
+
+
+def set_joint_damping(plant: MultibodyPlant, wam: ModelInstanceIndex, damping) -> None:
+    """The WAM joints' viscous damping (N m s/rad, J1..J7; scenario robot.joint_damping: the motors' friction
+    reflected to the joints). Before Finalize; Drake integrates joint damping implicitly in the discrete step."""
+    for name, b in zip(WAM_JOINT_NAMES, damping, strict=True):
+        plant.GetJointByName(name, wam).set_default_damping(float(b))

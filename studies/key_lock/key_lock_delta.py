@@ -31,7 +31,7 @@ from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.tasks.key_lock.calibration import record_free_space
 from cardswipe_drake.tasks.key_lock.config import load_key_lock_scenario, with_held_key
 from cardswipe_drake.tasks.key_lock.scripted import SETTLE, InsertTurn, run_insert_turn
-from cardswipe_drake.tasks.key_lock.station import build_key_lock_station
+from cardswipe_drake.station.build import build_station
 
 FULL = 0.028
 HALF_CLEARANCE = 1e-4  # m
@@ -64,7 +64,7 @@ def main():
     parser.add_argument("--closed-loop", action="store_true", help="the detector in the station (see above)")
     args = parser.parse_args()
     scenario = load_key_lock_scenario("scenarios/key-lock.yaml")
-    d = scenario.base.detector
+    d = scenario.detector
     free = record_free_space(scenario, args.samples, d.signal)
     models = {delta: BackgroundModel.fit(free, delta=delta, components=d.components, signal=d.signal)
               for delta in DELTAS}
@@ -72,7 +72,7 @@ def main():
 
     def station(key):
         if key not in stations:
-            stations[key] = build_key_lock_station(with_held_key(scenario, key))
+            stations[key] = build_station(with_held_key(scenario, key))
         return stations[key]
 
     def fires(torques, delta):
@@ -81,12 +81,12 @@ def main():
     rows = []
     if args.closed_loop:
         for name, (key, request) in MUST_PASS.items():
-            outcome = [run_insert_turn(build_key_lock_station(with_held_key(scenario, key), detector=models[x]),
+            outcome = [run_insert_turn(build_station(with_held_key(scenario, key), detector=models[x]),
                                        request) for x in DELTAS]
             rows.append(dict(move=name, kind="must pass", fires=[not (r["success"] and not r["constrained"])
                                                                  for r in outcome]))
         for name, (key, request, phase) in MUST_STOP.items():
-            outcome = [run_insert_turn(build_key_lock_station(with_held_key(scenario, key), detector=models[x]),
+            outcome = [run_insert_turn(build_station(with_held_key(scenario, key), detector=models[x]),
                                        request) for x in DELTAS]
             rows.append(dict(move=name, kind=f"must stop ({phase}) before damage", fires=[
                 r[f"{phase}_stopped"] and not r["damaged"] for r in outcome]))

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import StartMeshcat
 
+from cardswipe_drake.station.build import build_station
 from cardswipe_drake.tasks.key_lock.config import load_key_lock_scenario
 from cardswipe_drake.tasks.key_lock.scripted import InsertTurn, run_insert_turn
-from cardswipe_drake.tasks.key_lock.station import build_key_lock_station
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
 from browser import screenshot  # noqa: E402  (the tests' real-browser harness)
@@ -28,9 +28,9 @@ def main() -> int:
     parser.add_argument("--out", default="docs/key_lock_open.png", metavar="F.png")
     args = parser.parse_args()
     meshcat = StartMeshcat()
-    station = build_key_lock_station(load_key_lock_scenario("scenarios/key-lock.yaml"), meshcat=meshcat)
-    result = run_insert_turn(station, InsertTurn(depth=station.task.blank.blade_length, turn_deg=90.0))
-    face = station.lock.X_WK.translation()
+    station = build_station(load_key_lock_scenario("scenarios/key-lock.yaml"), meshcat=meshcat)
+    result = run_insert_turn(station, InsertTurn(depth=station.scenario.key_lock.blank.blade_length, turn_deg=90.0))
+    face = station.models.lock.X_WK.translation()
     meshcat.SetCameraPose(face + np.array([-0.11, 0.07, 0.05]), face + np.array([0.0, 0.025, -0.005]))
     html = Path(tempfile.mkdtemp(prefix="key-lock-shot-")) / "scene.html"
     html.write_text(meshcat.StaticHtml(), encoding="utf-8")

@@ -18,10 +18,12 @@ import numpy as np
 
 from cardswipe_drake.sequencing.learner import sample_candidates
 from cardswipe_drake.runs.simulation import make_simulator
-from cardswipe_drake.tasks.key_lock.anchors import STRAIGHT_PHASES, compute_key_anchors, straight_tip_path
-from cardswipe_drake.tasks.key_lock.calibration import calibrate, start_configuration
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.tasks.key_lock.anchors import (STRAIGHT_PHASES, compute_key_anchors, start_configuration,
+                                                  straight_tip_path, view)
+from cardswipe_drake.tasks.key_lock.calibration import calibrate
 from cardswipe_drake.tasks.key_lock.config import load_key_lock_scenario, with_held_key
-from cardswipe_drake.tasks.key_lock.station import build_key_lock_station
+from cardswipe_drake.world.poses import IkError
 
 PHASES = ("start", "insert", "turn")
 
@@ -30,16 +32,20 @@ def one_trial(station, anchors, home, rng, settle: float = 0.1) -> dict:
     destinations = {p: sample_candidates(anchors.phases[p], n=1, rng=rng)[0] for p in PHASES}
     simulator = make_simulator(station, home, seed=int(rng.integers(1 << 31)))
     context = simulator.get_mutable_context()
-    source = station.systems["move_source"]
+    source = station.move_source
     source_context = source.GetMyMutableContextFromRoot(context)
     simulator.AdvanceTo(settle)
-    durations = station.task.key_moves
+    key_lock = view(station)
+    durations = key_lock.task.key_moves
     stopped_in = None
     for phase in PHASES:
         duration = getattr(durations, phase)
         if phase in STRAIGHT_PHASES:
             q_now = station.plant.GetPositions(station.plant_context(context), station.wam)
-            path = straight_tip_path(station, q_now, destinations[phase], duration)
+            try:
+                path = straight_tip_path(key_lock, q_now, destinations[phase], duration)
+            except IkError:  # no path on the arm's IK branch (the waypoint bound): the sequencer would not send it
+                return dict(success=False, reason="no_path", stopped_in=phase, damaged=False, damage_reason="")
             path.shiftRight(context.get_time())
             source.SetTrajectory(source_context, path)
         else:
@@ -69,9 +75,9 @@ def main():
     model = calibrate(scenario, samples=5000)
     summary = {}
     for condition, detector in (("detector", model), ("no detector", None)):
-        station = build_key_lock_station(scenario, detector=detector)
-        anchors = compute_key_anchors(station)
-        home = start_configuration(station, anchors)
+        station = build_station(scenario, detector=detector)
+        anchors = compute_key_anchors(view(station))
+        home = start_configuration(view(station), anchors)
         rng = np.random.default_rng(args.seed)
         trials = [one_trial(station, anchors, home, rng) for _ in range(args.trials)]
         summary[condition] = dict(

@@ -28,6 +28,9 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.trajectories import PiecewisePolynomial
 
+from cardswipe_drake.scenario import Scenario
+from cardswipe_drake.tasks.key_lock.config import KeyLockConfig
+from cardswipe_drake.tasks.key_lock.models import KeyModel, LockModel
 from cardswipe_drake.world.min_jerk import min_jerk
 from cardswipe_drake.world.poses import MAX_WAYPOINT_STEP, IkError, solve_frame_pose
 from cardswipe_drake.world.robot import WAM_HOME
@@ -40,6 +43,27 @@ STRAIGHT_PHASES = frozenset({"insert", "turn"})
 # arm's tracking error in that sweep pressed the blade on the keyway's walls: J2 residual spikes of 0.9 N m,
 # past the detector's threshold, on the right key's turn (measured with benchmarks/bench_key_lock.py's cases).
 IK_JOINT_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.01])
+START_OUT = 0.15  # m: the start configuration's tip, out from the face on the keyway's axis
+
+
+@dc.dataclass
+class KeyLockView:
+    """What this module's helpers (and scripted, calibration) read off a station: the plant, the arm, the key, the
+    trial's lock, the key_lock section (`task`) and the scenario."""
+
+    plant: object
+    wam: object
+    key: KeyModel
+    lock: LockModel
+    task: KeyLockConfig
+    scenario: Scenario
+
+
+def view(station) -> KeyLockView:
+    """The view of a key-lock station.build.Station or StationParts."""
+    models = station.models
+    return KeyLockView(plant=station.plant, wam=station.wam, key=models.key, lock=models.lock, task=models.config,
+                       scenario=station.scenario)
 
 
 @dc.dataclass
@@ -138,3 +162,9 @@ def straight_tip_path(station, q_from, q_to, duration: float, waypoints: int = 1
         samples.append(q)
     zero = np.zeros(len(q))
     return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(np.array(times), np.array(samples).T, zero, zero)
+
+
+def start_configuration(station, anchors) -> np.ndarray:
+    """Where the task's sequences and its calibration start: the tip START_OUT out from the face on the keyway's
+    axis, the key not turned (station: a KeyLockView; anchors: its KeyAnchors or tasks.base.Anchors)."""
+    return solve_key_pose(station, key_pose_in_world(station, [0.0, 0.0, START_OUT]), anchors.phases["start"][0])

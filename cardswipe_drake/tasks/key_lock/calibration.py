@@ -15,19 +15,15 @@ import numpy as np
 from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.sequencing.learner import sample_candidates
 from cardswipe_drake.station.simulator import make_simulator
-from cardswipe_drake.tasks.key_lock.anchors import (STRAIGHT_PHASES, compute_key_anchors, key_pose_in_world,
-                                                  solve_key_pose, straight_tip_path)
-from cardswipe_drake.tasks.key_lock.config import KeyLockScenario, mid_air
-from cardswipe_drake.tasks.key_lock.station import build_key_lock_station
+from cardswipe_drake.scenario import Scenario, with_station
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.tasks.key_lock.anchors import (STRAIGHT_PHASES, compute_key_anchors, start_configuration,
+                                                  straight_tip_path, view)
+from cardswipe_drake.tasks.key_lock.config import mid_air
 from cardswipe_drake.world.poses import IkError
 
 SIGNAL_PORTS = {"measured": "measured_torque", "residual": "external_torque_estimate"}
-START_OUT = 0.15  # m: the start configuration's tip, out from the face on the keyway's axis
 PAUSE = 0.05  # s at rest between moves, as the card's calibration
-
-
-def start_configuration(station, anchors) -> np.ndarray:
-    return solve_key_pose(station, key_pose_in_world(station, [0.0, 0.0, START_OUT]), anchors.phases["start"][0])
 
 
 def calibration_moves(station, rng: np.random.Generator, count: int):
@@ -45,19 +41,20 @@ def calibration_moves(station, rng: np.random.Generator, count: int):
     return home, moves[:count]
 
 
-def record_free_space(scenario: KeyLockScenario, samples: int, signal: str = "residual",
+def record_free_space(scenario: Scenario, samples: int, signal: str = "residual",
                       seed: Optional[int] = None) -> np.ndarray:
-    """(samples, 7) torques of `signal`, logged at 500 Hz while the arm makes this task's moves in mid-air."""
+    """(samples, 7) torques of `signal`, logged at 500 Hz while the arm makes this task's moves in mid-air (a
+    key-lock scenario, e.g. config.load_key_lock_scenario's)."""
     if signal not in SIGNAL_PORTS:
         raise ValueError(f"signal {signal!r}: expected one of {sorted(SIGNAL_PORTS)}")
-    station = build_key_lock_station(mid_air(scenario))
-    rng = np.random.default_rng(scenario.base.seed if seed is None else seed)
-    step = scenario.base.time_step
-    needed = samples * step
-    home, moves = calibration_moves(station, rng, count=int(np.ceil(needed / 0.5)) + 6)
+    station = build_station(with_station(mid_air(scenario), oracle=False, contact_monitor=False, inspection=False))
+    key_lock = view(station)
+    rng = np.random.default_rng(scenario.seed if seed is None else seed)
+    needed = samples * scenario.time_step
+    home, moves = calibration_moves(key_lock, rng, count=int(np.ceil(needed / 0.5)) + 6)
     simulator = make_simulator(station, home, seed=seed)
     context = simulator.get_mutable_context()
-    source = station.systems["move_source"]
+    source = station.move_source
     source_context = source.GetMyMutableContextFromRoot(context)
     for destination, duration, straight in moves:
         if context.get_time() >= needed:
@@ -65,7 +62,7 @@ def record_free_space(scenario: KeyLockScenario, samples: int, signal: str = "re
         if straight:
             q_now = station.plant.GetPositions(station.plant_context(context), station.wam)
             try:
-                path = straight_tip_path(station, q_now, destination, duration)
+                path = straight_tip_path(key_lock, q_now, destination, duration)
             except IkError:
                 continue  # no path on the arm's IK branch (the waypoint bound): never sent, as in runs.calibration
             path.shiftRight(context.get_time())
@@ -79,9 +76,9 @@ def record_free_space(scenario: KeyLockScenario, samples: int, signal: str = "re
     return torques
 
 
-def calibrate(scenario: KeyLockScenario, samples: int, seed: Optional[int] = None) -> BackgroundModel:
+def calibrate(scenario: Scenario, samples: int, seed: Optional[int] = None) -> BackgroundModel:
     """The background model with the scenario's detector settings (signal, delta, components)."""
-    d = scenario.base.detector
+    d = scenario.detector
     torques = record_free_space(scenario, samples, d.signal, seed)
     return BackgroundModel.fit(torques, delta=d.delta, components=d.components, scenario_name="key-lock",
                                signal=d.signal)

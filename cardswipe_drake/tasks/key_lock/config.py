@@ -1,11 +1,10 @@
-"""The stage-1 loader of the key-and-lock task's files (KeyLockScenario: the package's Scenario plus the task's
-tree). The tree itself, its frames, units, checks and YAML readers live in world/key_lock_config.py (the
-scenario's `key_lock` section); this module re-exports its names for the stage-1 modules. A file such as
+"""The loader of the key-and-lock task's flat files, and the task's changes to a scenario (the key in the hand, the
+calibration world). The tree itself, its frames, units, checks and YAML readers live in world/key_lock_config.py
+(the scenario's `key_lock` section); this module re-exports its names for the task's modules. A flat file such as
 scenarios/key-lock.yaml holds both: its top-level keys that name a Scenario field go to the Scenario (through the
-package's own loader and checks), the others to KeyLockConfig.
+package's own loader and checks), the others to its `key_lock` section. What it returns is a Scenario with
+`task: key-lock`, which station.build.build_station builds.
 """
-
-
 
 import dataclasses as dc
 import tempfile
@@ -20,12 +19,7 @@ from cardswipe_drake.world.key_lock_config import (  # noqa: F401 (re-exported: 
     KeyLockConfig, KeyLockConfigError, KeyMoveDurations, LockConfig, LockPlacement, _DuplicateKey, _TASK_KEYS,
     _UniqueKeyLoader, _check_kinds, _task_override, _typed, validate)
 
-@dc.dataclass
-class KeyLockScenario:
-    """The package's Scenario (plant, controller, sensing, detector, ...) and the task's own tree."""
-
-    base: Scenario
-    task: KeyLockConfig
+TASK_NAME = "key-lock"  # the scenario's `task:` (tasks.key_lock.task.KeyLockTask.name)
 
 
 # The old top-level plant keys (time_step, ...) too: load_scenario moves them into the `plant:` section.
@@ -33,10 +27,11 @@ _SCENARIO_KEYS = {f.name for f in dc.fields(Scenario)} | set(LEGACY_PLANT_KEYS)
 
 
 def load_key_lock_scenario(path: Optional[str | Path] = None, overrides: Optional[List[str]] = None,
-                           task_overrides: Optional[List[str]] = None) -> KeyLockScenario:
+                           task_overrides: Optional[List[str]] = None) -> Scenario:
     """The package's default Scenario and KeyLockConfig's defaults, then `path` (a YAML mapping whose keys are
     Scenario fields or KeyLockConfig fields), then `overrides` (Scenario "a.b=v") and `task_overrides`
-    ("target_lock=lock_2"); validated. Raises ScenarioError or KeyLockConfigError naming the field."""
+    ("target_lock=lock_2"); validated. Returns the Scenario with `task: key-lock` and the tree as its `key_lock`
+    section. Raises ScenarioError or KeyLockConfigError naming the field."""
     base_text, task_text = "", ""
     if path is not None:
         path = Path(path)
@@ -64,7 +59,12 @@ def load_key_lock_scenario(path: Optional[str | Path] = None, overrides: Optiona
         task = _typed(task_text, task, f"file {path}")
     for override in task_overrides or []:
         task = _task_override(task, override)
-    return KeyLockScenario(base=base, task=validate(task))
+    return dc.replace(base, task=TASK_NAME, key_lock=validate(task))
+
+
+def key_lock_section(scenario: Scenario) -> KeyLockConfig:
+    """The scenario's key_lock section, or the task's defaults (scenarios/key-lock.yaml writes them out)."""
+    return scenario.key_lock if scenario.key_lock is not None else KeyLockConfig()
 
 
 def _with_base_file(text: str, overrides: Optional[List[str]]) -> Scenario:
@@ -75,18 +75,20 @@ def _with_base_file(text: str, overrides: Optional[List[str]]) -> Scenario:
         return load_scenario(f.name, overrides)
 
 
-def mid_air(scenario: KeyLockScenario) -> KeyLockScenario:
-    """The calibration world: the lock's collision geometry removed (the card's reader.present=false)."""
-    return KeyLockScenario(base=scenario.base, task=dc.replace(scenario.task, lock=dc.replace(scenario.task.lock,
-                                                                                           present=False)))
+def mid_air(scenario: Scenario) -> Scenario:
+    """The calibration world: the locks' collision geometry removed (the card's reader.present=false)."""
+    config = key_lock_section(scenario)
+    return dc.replace(scenario, key_lock=dc.replace(config, lock=dc.replace(config.lock, present=False)))
 
 
-def with_held_key(scenario: KeyLockScenario, name: str, target_lock: Optional[str] = None) -> KeyLockScenario:
-    """The same world with `name` in the hand (and, if given, `target_lock` the trial's lock)."""
-    task = dc.replace(scenario.task, held_key=name, target_lock=target_lock or scenario.task.target_lock)
-    return KeyLockScenario(base=scenario.base, task=validate(task))
+def with_held_key(scenario: Scenario, name: str, target_lock: Optional[str] = None) -> Scenario:
+    """The same world with `name` in the hand (and, if given, `target_lock` the trial's lock). Raises
+    KeyLockConfigError naming the field when the key or lock is not in the section."""
+    config = key_lock_section(scenario)
+    config = dc.replace(config, held_key=name, target_lock=target_lock or config.target_lock)
+    return dc.replace(scenario, key_lock=validate(config))
 
 
 __all__ = ["LockPlacement", "LockConfig", "KeyConfig", "KeyBlankConfig", "KeyDamageConfig", "KeyAnchorsConfig",
-           "KeyMoveDurations", "KeyLockConfig", "KeyLockScenario", "KeyLockConfigError", "load_key_lock_scenario",
+           "KeyMoveDurations", "KeyLockConfig", "KeyLockConfigError", "load_key_lock_scenario", "key_lock_section",
            "validate", "mid_air", "with_held_key"]

@@ -28,20 +28,16 @@ from cardswipe_drake.scenario import Scenario, ScenarioError
 from cardswipe_drake.sequencing.learner import sample_candidates
 from cardswipe_drake.tasks.base import (DAMAGE_PERIOD, Anchors, DamageHandles, OracleHandles, StationParts, Task,
                                         TaskModels)
-from cardswipe_drake.tasks.key_lock.anchors import PHASES, STRAIGHT_PHASES, compute_key_anchors, straight_tip_path
-from cardswipe_drake.tasks.key_lock.calibration import start_configuration
+from cardswipe_drake.tasks.key_lock.anchors import (PHASES, STRAIGHT_PHASES, compute_key_anchors, start_configuration,
+                                                   straight_tip_path, view)
 from cardswipe_drake.tasks.key_lock.conditions import KEY_LOCK_CONDITIONS, parse_variant
 from cardswipe_drake.tasks.key_lock.damage import KeyDamageMonitor
-from cardswipe_drake.tasks.key_lock.models import KeyModel, LockModel, add_key, add_lock, exclude_collisions
+from cardswipe_drake.tasks.key_lock.config import TASK_NAME, key_lock_section, mid_air
+from cardswipe_drake.tasks.key_lock.models import (KeyModel, LockModel, add_key, add_lock, exclude_collisions,
+                                                 make_key_control_plant)
 from cardswipe_drake.tasks.key_lock.oracle import LockOracle
-from cardswipe_drake.tasks.key_lock.station import make_key_control_plant
 from cardswipe_drake.world.key_lock_config import KeyLockConfig, KeyLockConfigError, validate
 from cardswipe_drake.world.robot import CARD_GRIP_FRAME
-
-
-def key_lock_config(scenario: Scenario) -> KeyLockConfig:
-    """The scenario's key_lock section, or the task's defaults (scenarios/key-lock.yaml writes them out)."""
-    return scenario.key_lock if scenario.key_lock is not None else KeyLockConfig()
 
 
 @dc.dataclass(frozen=True)
@@ -56,31 +52,13 @@ class KeyLockModels(TaskModels):
     systems: dict = dc.field(default_factory=dict)
 
 
-@dc.dataclass
-class KeyLockView:
-    """What the stage-1 helpers read off a station."""
-
-    plant: object
-    wam: object
-    key: KeyModel
-    lock: LockModel
-    task: KeyLockConfig
-    scenario: Scenario
-
-
-def view(station) -> KeyLockView:
-    models = station.models
-    return KeyLockView(plant=station.plant, wam=station.wam, key=models.key, lock=models.lock, task=models.config,
-                       scenario=station.scenario)
-
-
 class KeyLockTask(Task):
-    name = "key-lock"
+    name = TASK_NAME
     phases = PHASES
 
     # --- World ----------------------------------------------------------------------------------
     def add_models(self, plant, parser, scenario: Scenario) -> KeyLockModels:
-        config = key_lock_config(scenario)
+        config = key_lock_section(scenario)
         key = add_key(plant, config.blank, config.key(), plant.GetFrameByName(CARD_GRIP_FRAME))
         target = config.placement()
         lock = add_lock(plant, config, target, with_board=True)
@@ -92,20 +70,19 @@ class KeyLockTask(Task):
         # The housing, plug and board of one lock touch by construction (the plug sits in its bore).
         exclude_collisions(plant, scene_graph, [(m.instance,) for m in (models.lock,) + models.other_locks])
 
-    def make_control_plant(self, scenario: Scenario):
-        return make_key_control_plant(key_lock_config(scenario))
+    def make_control_plant(self, scenario: Scenario, joint_damping=None):
+        return make_key_control_plant(key_lock_section(scenario), joint_damping=joint_damping)
 
     def mid_air(self, scenario: Scenario) -> Scenario:
         """The calibration world: the locks' collision geometry removed (the card's reader.present=false)."""
-        config = key_lock_config(scenario)
-        return dc.replace(scenario, key_lock=dc.replace(config, lock=dc.replace(config.lock, present=False)))
+        return mid_air(scenario)
 
     def scenario_for_variant(self, scenario: Scenario, variant: str) -> Scenario:
         """The world with the variant's key in the hand and its lock the trial's ("" or "default": as set)."""
         if variant in ("", "default"):
             return scenario
         key, lock = parse_variant(variant)
-        config = key_lock_config(scenario)
+        config = key_lock_section(scenario)
         try:
             config = validate(dc.replace(config, held_key=key, target_lock=lock))
         except KeyLockConfigError as e:
@@ -129,7 +106,7 @@ class KeyLockTask(Task):
         return start_configuration(view(station), anchors)
 
     def move_durations(self, scenario: Scenario):
-        return key_lock_config(scenario).key_moves
+        return key_lock_section(scenario).key_moves
 
     def calibration_moves(self, station, rng: np.random.Generator, count: int):
         """From the start configuration: a start, an insert and a turn destination drawn from their anchors, and
@@ -189,6 +166,14 @@ class KeyLockTask(Task):
         builder.Connect(oracle.GetOutputPort("status"), damage.GetInputPort("lock_status"))
         return DamageHandles(system=damage, damaged=damage.GetOutputPort("damaged"),
                              damage_reason=damage.GetOutputPort("damage_reason"))
+
+    def logged_ports(self, station: StationParts, oracle, damage: DamageHandles) -> Dict:
+        """The trial's lock's state (2: plug angle rad, rate rad/s), the oracle's status (oracle.STATUS_SIZE) and
+        the key damage monitor's detail (6): what scripted.run_insert_turn and the studies read back."""
+        lock_oracle = station.models.systems["lock_oracle"]  # added with the damage monitor, which reads its status
+        return {"lock_state": station.plant.get_state_output_port(station.models.lock.instance),
+                "lock_status": lock_oracle.GetOutputPort("status"),
+                "key_damage": damage.system.GetOutputPort("damage")}
 
     # --- Experiments ----------------------------------------------------------------------------
     def conditions(self) -> Dict[str, Dict]:
