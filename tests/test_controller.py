@@ -11,7 +11,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from cardswipe_drake.runs.simulation import make_simulator
 from cardswipe_drake.scenario import ControllerConfig, load_scenario, scenario_from_yaml
-from cardswipe_drake.station.build import build_station, make_control_plant
+from cardswipe_drake.station.build import build_station
+from cardswipe_drake.tasks.card_swipe import make_card_control_plant
 from cardswipe_drake.station.controller import add_computed_torque, add_wam_controller
 from cardswipe_drake.world.poses import card_edge_in_reader
 from cardswipe_drake.world.robot import CARD_GRIP_FRAME, WAM_HOME
@@ -36,7 +37,7 @@ def _torque(system_ports, diagram, x, x_d, vd):
 
 
 def _diagram(gains, reference: bool):
-    plant = make_control_plant(load_scenario())
+    plant = make_card_control_plant(load_scenario())
     builder = DiagramBuilder()
     if reference:
         idc = builder.AddSystem(InverseDynamicsController(plant, kp=np.array(gains.kp), ki=np.array(gains.ki),
@@ -87,7 +88,7 @@ class _Pid:
     """The Barrett controller alone on the control plant: fixed inputs, its discrete state settable."""
 
     def __init__(self, config: ControllerConfig = None):
-        self.plant = make_control_plant(load_scenario())
+        self.plant = make_card_control_plant(load_scenario())
         builder = DiagramBuilder()
         controller = add_wam_controller(builder, self.plant, config or load_scenario(BARRETT_PID).controller, STEP)
         assert controller.desired_acceleration is None  # libbarrett has no feed-forward

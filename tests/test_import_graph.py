@@ -136,11 +136,10 @@ ALLOWED_UPWARD = {
     # The key-lock task's scenario section sits in world/ to dodge a cycle, and scenario.py names it (issue 22
     # item 2: scenario sections registered by their task).
     ("scenario", "world.key_lock_config"),
-    # build_station finds the task by name and knows the card's models (issue 22 item 2: a task registry below the
-    # station, the card's code behind Task hooks).
+    # build_station finds the task by name and calls its hooks (issue 22 item 2: a task registry below the
+    # station); it names no task.
     ("station.build", "tasks"),
     ("station.build", "tasks.base"),
-    ("station.build", "tasks.card_swipe"),
     # The key-lock task's report reads the trial store and draws the experiments' curves: a task's report is an
     # experiments-layer tool (issue 22 item 2 decides where a task's report lives).
     ("tasks.key_lock.report", "experiments.records"),

@@ -209,7 +209,7 @@ def build_bench_diagram(scenario: Scenario, plan, variant: Variant = DEFAULT, fr
     parts = StationParts(plant=plant, scene_graph=scene_graph, scenario=scenario, wam=robot.wam, hand=robot.hand,
                          models=models)
 
-    control_plant = make_control_plant(scenario)
+    control_plant = get_task(scenario.task).make_control_plant(scenario) or make_control_plant(scenario)
     estimated_in, desired_in, accel_in, torque_out = _add_controller(builder, scenario, control_plant, variant)
     limits = np.array([plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices(robot.wam)])
     motors = builder.AddNamedSystem("wam_torque_limits", Saturation(-limits, limits))

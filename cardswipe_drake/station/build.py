@@ -10,9 +10,9 @@ Exported ports of the diagram:
            external_torque_estimate (7)    -- measured - expected
            wam_state (14: q rad, v rad/s), desired_state (14), move_status (4),
            contact_stats (5; with the contact monitor, the default), damage (7), body_poses (abstract),
-           contact_results (abstract),
-           read (1), message (abstract str), reader_status (abstract)   -- with the reader oracle
-           constrained (1)                                               -- with a detector
+           contact_results (abstract), success (1), reason (abstract str)  -- with the task's oracle
+           the task's own (Task.oracle_exports; the card's read (1), message, reader_status; Task.damage_export)
+           constrained (1)                                                   -- with a detector
 """
 
 import dataclasses as dc
@@ -24,24 +24,20 @@ from pydrake.geometry import (CollisionFilterDeclaration, GeometrySet, Meshcat, 
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
+from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain, Saturation, VectorLogSink
 
 from cardswipe_drake.detection.background_model import BackgroundModel
 from cardswipe_drake.detection.detector import ConstraintDetector
-from cardswipe_drake.reader.stripe import StripeSpec
 from cardswipe_drake.scenario import Scenario, ScenarioError
 from cardswipe_drake.sequencing.sequencer import KnnSequencer
-from cardswipe_drake.station.inspection import TrialInspector
 from cardswipe_drake.station.controller import add_wam_controller
 from cardswipe_drake.station.monitors import ContactMonitor
 from cardswipe_drake.station.motion import JointMoveSource
 from cardswipe_drake.station.sensing import SIGNAL_PORTS, add_torque_sensing
 from cardswipe_drake.tasks import get_task
 from cardswipe_drake.tasks.base import DamageHandles, OracleHandles, StationParts, Task, TaskModels
-from cardswipe_drake.tasks.card_swipe import CardSwipeModels
-from cardswipe_drake.world.card import X_GripCard, card_mass
 from cardswipe_drake.world.robot import WAM_HOME, add_wam_and_hand, set_joint_damping
 
 
@@ -69,18 +65,14 @@ class Station:
     detector: Optional[ConstraintDetector] = None
     contact_monitor: Optional[ContactMonitor] = None
     sequencer: Optional[KnnSequencer] = None
-    inspector: Optional[TrialInspector] = None
+    inspector: Optional[object] = None  # the task's (Task.add_inspector; the card's station.inspection.TrialInspector)
     meshcat: Optional[Meshcat] = None
 
-    @property
-    def card(self):
-        """The card task's CardModel (tasks.card_swipe.CardSwipeModels.card)."""
-        return self.models.card
-
-    @property
-    def workcell(self):
-        """The card task's Workcell: the reader and its board (tasks.card_swipe.CardSwipeModels.workcell)."""
-        return self.models.workcell
+    def __getattr__(self, name):
+        # The task's own handles (e.g. the card task's `card` and `workcell`) read through, as StationParts'.
+        if name == "models":
+            raise AttributeError(name)
+        return getattr(self.models, name)
 
     def plant_context(self, root_context):
         return self.plant.GetMyContextFromRoot(root_context)
@@ -108,9 +100,9 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     """The paper's setup as a Diagram; the scenario's `station` section says which systems are in it.
     `detector`: an optional detection.detector.BackgroundModel; when given, a ConstraintDetector watches the
     signal the model was calibrated on (SIGNAL_PORTS) and stops moves it finds constrained. With a `meshcat`,
-    the contact forces (station.contact_visualization) and an inspection.TrialInspector (station.inspection,
-    framed from station.view) are drawn too; both only publish, so the physics is that of the same station
-    without them."""
+    the contact forces (station.contact_visualization) and the task's inspector (station.inspection; the card's
+    is station.inspection.TrialInspector, framed from station.view) are drawn too; both only publish, so the
+    physics is that of the same station without them."""
     config = scenario.station
     task = get_task(scenario.task)
     if config.sequencer and not config.oracle:
@@ -133,8 +125,8 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
                          models=models)
 
     # Controller (station.controller, scenario controller.kind): computed torque by default, or libbarrett's joint
-    # PID + gravity compensation of the arm, hand and (rigid) card (scenarios/barrett-pid.yaml). Its model has no
-    # joint damping: the controller does not know it.
+    # PID + gravity compensation of the arm, hand and held object (scenarios/barrett-pid.yaml), on the task's model
+    # of them (the card task's: the card as one rigid body). It has no joint damping: the controller does not know it.
     control_plant = task.make_control_plant(scenario) or make_control_plant(scenario)
     controller = add_wam_controller(builder, control_plant, scenario.controller, scenario.time_step)
     wam_state = plant.get_state_output_port(robot.wam)
@@ -212,18 +204,13 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
         if config.contact_visualization:
             ContactVisualizer.AddToBuilder(builder, plant, meshcat,
                                            ContactVisualizerParams(newtons_per_meter=200.0, prefix="contact"))
-        if config.inspection and isinstance(models, CardSwipeModels):  # the inspector draws the card and reader
-            inspector = builder.AddNamedSystem("inspector", TrialInspector(
-                meshcat, plant, models.card, scenario, models.workcell.X_WR, models.workcell.X_WH,
-                StripeSpec.from_config(scenario.card), view=config.view, head_body=models.workcell.head_body))
-            builder.Connect(plant.get_body_poses_output_port(), inspector.GetInputPort("body_poses"))
-            if det is not None:
-                builder.Connect(det.GetOutputPort("constrained"), inspector.GetInputPort("constrained"))
-                builder.Connect(det.GetOutputPort("first_detection_time"), inspector.GetInputPort("detection_time"))
-            if oracle is not None and oracle.system.HasOutputPort("status"):
-                builder.Connect(oracle.system.GetOutputPort("status"), inspector.GetInputPort("reader_status"))
-            if sequencer is not None:
-                builder.Connect(sequencer.GetOutputPort("move_command"), inspector.GetInputPort("move_command"))
+        if config.inspection:  # the task's own drawing of a trial, if it has one
+            inspector = task.add_inspector(builder, parts, meshcat, dict(
+                constrained=det.GetOutputPort("constrained") if det is not None else None,
+                detection_time=det.GetOutputPort("first_detection_time") if det is not None else None,
+                oracle_status=(oracle.system.GetOutputPort("status")
+                               if oracle is not None and oracle.system.HasOutputPort("status") else None),
+                move_command=sequencer.GetOutputPort("move_command") if sequencer is not None else None))
 
     # Exported ports, then build.
     if sequencer is None:
@@ -236,10 +223,8 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     if contacts is not None:
         builder.ExportOutput(contacts.GetOutputPort("contact_stats"), "contact_stats")
     if damage.system.HasOutputPort("damage"):
-        # The card task's detail (bends, the gap, penetrations) is `damage`, which the runs read as such; another
-        # task's (the key's twist and bends, the locked plug's torque) is `task_damage`.
-        builder.ExportOutput(damage.system.GetOutputPort("damage"),
-                             "damage" if isinstance(models, CardSwipeModels) else "task_damage")
+        # The monitor's detail (the card's bends, gap and penetrations; the key's twist, bends and plug torque).
+        builder.ExportOutput(damage.system.GetOutputPort("damage"), task.damage_export)
     builder.ExportOutput(damage.damaged, "damaged")
     builder.ExportOutput(damage.damage_reason, "damage_reason")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
@@ -247,9 +232,8 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
     if oracle is not None:
         builder.ExportOutput(oracle.success, "success")
         builder.ExportOutput(oracle.reason, "reason")
-        for port, name in (("read", "read"), ("message", "message"), ("status", "reader_status")):
-            if oracle.system.HasOutputPort(port):  # the card reader's own outputs
-                builder.ExportOutput(oracle.system.GetOutputPort(port), name)
+        for port, name in task.oracle_exports.items():
+            builder.ExportOutput(oracle.system.GetOutputPort(port), name)
     if det is not None:
         builder.ExportOutput(det.GetOutputPort("constrained"), "constrained")
     diagram = builder.Build()
@@ -261,20 +245,13 @@ def build_station(scenario: Scenario, meshcat: Optional[Meshcat] = None, q_initi
 
 
 def make_control_plant(scenario: Scenario, joint_damping=None) -> MultibodyPlant:
-    """The controller's model: the arm and hand, with the card as one rigid body welded in the grasp (its
-    4.7 g matters little, but a controller model should carry what the arm carries). `joint_damping` (N m s/rad,
-    J1..J7; None: none, the controller's own model): the joints' viscous friction, for the expected-torque model
-    of sensing (scenario sensing.expected_model_friction)."""
+    """The controller's model when the task has none of its own (Task.make_control_plant): the arm and hand.
+    `joint_damping` (N m s/rad, J1..J7; None: none, the controller's own model): the joints' viscous friction, for
+    the expected-torque model of sensing (scenario sensing.expected_model_friction)."""
     plant = MultibodyPlant(time_step=0.0)
     robot = add_wam_and_hand(plant, Parser(plant))
     if joint_damping is not None:
         set_joint_damping(plant, robot.wam, joint_damping)
-    c = scenario.card
-    X_GC = X_GripCard(c)
-    card = plant.AddRigidBody("card_rigid", robot.hand, SpatialInertia(
-        card_mass(c), [0.0, 0.0, c.height / 2], UnitInertia.SolidBox(c.length, c.thickness, c.height)
-        .ShiftFromCenterOfMass([0.0, 0.0, -c.height / 2])))
-    plant.WeldFrames(plant.GetFrameByName("card_grip", robot.hand), card.body_frame(), X_GC)
     plant.Finalize()
     return plant
 

@@ -120,6 +120,10 @@ class Task(abc.ABC):
 
     name: str  # the CLI's --task NAME and the scenario's `task:`
     phases: Tuple[str, ...]  # in order; the last one's success is the sequence's success
+    # The diagram's export of the damage monitor's detail vector, if it has a "damage" output port.
+    damage_export: str = "task_damage"
+    # The oracle's own output ports the diagram exports beside success and reason: port name -> export name.
+    oracle_exports: Dict[str, str] = {}
 
     # --- World ----------------------------------------------------------------------------------
     @abc.abstractmethod
@@ -156,8 +160,15 @@ class Task(abc.ABC):
         return scenario.sequencer.move_duration
 
     def make_control_plant(self, scenario, joint_damping=None) -> Optional[MultibodyPlant]:
-        """The controller's model of the arm and what it holds; None: station.build's (the card as one body).
+        """The controller's model of the arm and what it holds; None: station.build's (the arm and hand alone).
         `joint_damping` (N m s/rad, J1..J7, or None): the joints' friction, for the expected torque's model."""
+        return None
+
+    def add_inspector(self, builder, station: StationParts, meshcat, ports: Dict[str, Optional[OutputPort]]):
+        """With a Meshcat and station.inspection set: a system that draws the task's state there (only publishing,
+        so the physics is unchanged), connected to what it needs of `ports` (constrained, detection_time,
+        oracle_status, move_command; None where the station has no such system); returns it, or None (the
+        default: Meshcat shows the plant alone)."""
         return None
 
     def logged_ports(self, station: StationParts, oracle: Optional[OracleHandles],

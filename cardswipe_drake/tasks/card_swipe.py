@@ -16,6 +16,9 @@ import dataclasses as dc
 from typing import Dict, FrozenSet
 
 import numpy as np
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import SpatialInertia, UnitInertia
 
 from cardswipe_drake.tasks.conditions import CONDITIONS, Condition
 from cardswipe_drake.reader.oracle import CardReaderOracle
@@ -25,9 +28,10 @@ from cardswipe_drake.scenario import Scenario, apply_override
 from cardswipe_drake.sequencing.anchors import PHASES, Anchors, compute_anchors
 from cardswipe_drake.station.monitors import DamageMonitor
 from cardswipe_drake.tasks.base import DAMAGE_PERIOD, DamageHandles, OracleHandles, StationParts, Task, TaskModels
-from cardswipe_drake.world.card import CardModel, add_card
+from cardswipe_drake.station.inspection import TrialInspector
+from cardswipe_drake.world.card import CardModel, X_GripCard, add_card, card_mass
 from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose, straight_edge_path
-from cardswipe_drake.world.robot import CARD_GRIP_FRAME
+from cardswipe_drake.world.robot import CARD_GRIP_FRAME, add_wam_and_hand, set_joint_damping
 from cardswipe_drake.world.workcell import Workcell, add_workcell
 
 # Phases whose moves (and returns) carry the card's edge along a straight line: a card enters and runs along a
@@ -62,15 +66,38 @@ def card_reader_oracle(scenario: Scenario, models: CardSwipeModels) -> CardReade
                             max_attempts=oracle_capacity(scenario.sequencer.max_moves))
 
 
+def make_card_control_plant(scenario: Scenario, joint_damping=None) -> MultibodyPlant:
+    """The controller's model: the arm and hand, with the card as one rigid body welded in the grasp (its
+    4.7 g matters little, but a controller model should carry what the arm carries). `joint_damping` (N m s/rad,
+    J1..J7; None: none, the controller's own model): the joints' viscous friction, for the expected-torque model
+    of sensing (scenario sensing.expected_model_friction)."""
+    plant = MultibodyPlant(time_step=0.0)
+    robot = add_wam_and_hand(plant, Parser(plant))
+    if joint_damping is not None:
+        set_joint_damping(plant, robot.wam, joint_damping)
+    c = scenario.card
+    card = plant.AddRigidBody("card_rigid", robot.hand, SpatialInertia(
+        card_mass(c), [0.0, 0.0, c.height / 2], UnitInertia.SolidBox(c.length, c.thickness, c.height)
+        .ShiftFromCenterOfMass([0.0, 0.0, -c.height / 2])))
+    plant.WeldFrames(plant.GetFrameByName(CARD_GRIP_FRAME, robot.hand), card.body_frame(), X_GripCard(c))
+    plant.Finalize()
+    return plant
+
+
 class CardSwipeTask(Task):
     name = "card-swipe"
     phases = PHASES
+    damage_export = "damage"  # the bends, the gap, the penetrations: what the runs read as such
+    oracle_exports = {"read": "read", "message": "message", "status": "reader_status"}
 
     def add_models(self, plant, parser, scenario: Scenario) -> CardSwipeModels:
         card = add_card(plant, scenario.card, plant.GetFrameByName(CARD_GRIP_FRAME))
         workcell = add_workcell(plant, scenario.reader)
         return CardSwipeModels(object=card.instance, targets=(workcell.reader, workcell.fixture),
                                X_WT=workcell.X_WR, card=card, workcell=workcell)
+
+    def make_control_plant(self, scenario: Scenario, joint_damping=None) -> MultibodyPlant:
+        return make_card_control_plant(scenario, joint_damping)
 
     def mid_air(self, scenario: Scenario) -> Scenario:
         """The paper's calibration world (Fig. 3a): the reader moved away (its collision geometry removed)."""
@@ -110,6 +137,20 @@ class CardSwipeTask(Task):
         builder.Connect(plant.get_body_poses_output_port(), damage.GetInputPort("body_poses"))
         return DamageHandles(system=damage, damaged=damage.GetOutputPort("damaged"),
                              damage_reason=damage.GetOutputPort("damage_reason"))
+
+    def add_inspector(self, builder, station: StationParts, meshcat, ports):
+        """The TrialInspector: the card and reader drawn, the detector's firings, the reader's verdicts and the
+        sequencer's moves noted on a timeline."""
+        scenario, plant, models = station.scenario, station.plant, station.models
+        inspector = builder.AddNamedSystem("inspector", TrialInspector(
+            meshcat, plant, models.card, scenario, models.workcell.X_WR, models.workcell.X_WH,
+            StripeSpec.from_config(scenario.card), view=scenario.station.view, head_body=models.workcell.head_body))
+        builder.Connect(plant.get_body_poses_output_port(), inspector.GetInputPort("body_poses"))
+        for name, port in (("constrained", "constrained"), ("detection_time", "detection_time"),
+                           ("oracle_status", "reader_status"), ("move_command", "move_command")):
+            if ports.get(name) is not None:
+                builder.Connect(ports[name], inspector.GetInputPort(port))
+        return inspector
 
     def conditions(self) -> Dict[str, Dict[str, Condition]]:
         grouped: Dict[str, Dict[str, Condition]] = {}
