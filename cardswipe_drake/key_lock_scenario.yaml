@@ -6,11 +6,13 @@ detector:
   # The geometric mean of the deltas that pass every well-aimed right-key insert and turn (aims up to half the
   # keyway's 0.2 mm clearance off its axis) and stop, before the key damage monitor flags anything, every insert
   # at the face, key turned over, wrong-key turn and half-inserted turn, with the detector in the station:
-  # 0.126..0.632 (`python studies/key_lock/key_lock_delta.py --closed-loop`, 5000 calibration samples), so the margin
-  # against a false stop is the same factor (2.2x) as against a bad move stopped too late. The open-loop test
-  # (whether the residual ever leaves the cells) gave 0.013..0.632 and 0.091, which stops a wrong-key turn only
-  # after it has twisted the blade past 2.5 N m: the 100-trial runs at 0.091 damaged wrong keys (docs/key_lock.md).
-  delta: 0.282
+  # 0.1..0.632 (`python studies/key_lock/key_lock_delta.py --closed-loop`, 5000 calibration samples), so the margin
+  # against a false stop is the same factor (2.5x) as against a bad move stopped too late. Re-applied when the key's
+  # world got the motors' friction (robot.joint_damping, in the plant and the expected torque: one station builder,
+  # issue 22); without it the rule gave 0.126..0.632 and 0.282. The open-loop test (whether the residual ever
+  # leaves the cells) gave 0.013..0.632 and 0.091 then, which stops a wrong-key turn only after it has twisted the
+  # blade past 2.5 N m: the 100-trial runs at 0.091 damaged wrong keys (docs/key_lock.md).
+  delta: 0.251
 key_lock:
   key_anchors:
     # One uncertainty of the lock's position for the start and the insert: +-1 mm, half the blade's thickness (the
