@@ -93,7 +93,8 @@ def fill_store(store, condition, outcomes, first_seed, damaged=(), bound=()):
     for index, success in enumerate(outcomes):
         store.write_trial(TrialRecord(
             condition=condition, trial_index=index, seed=first_seed + index, success=success,
-            read=success, reason="read" if success else "not_read", damaged=index in damaged,
+            read=success, reason=("read" if success else "bound" if index in bound else
+                                  "damaged" if index in damaged else "not_read"), damaged=index in damaged,
             bound_hit=index in bound, detector_firings=1, sim_time_s=2.0, wall_time_s=5.0))
 
 
@@ -101,7 +102,7 @@ def test_report_is_built_from_the_store(tmp_path):
     db = tmp_path / DB_FILENAME
     with TrialStore(db) as store:
         fill_store(store, "exp1/both", [True] * 7 + [False] * 3, 1000, damaged={8})
-        fill_store(store, "exp2/top-down", [False, True, True, True], 2000, bound={0, 3})
+        fill_store(store, "exp2/top-down", [False, True, True, True], 2000, bound={0})
         fill_store(store, "pilot", [True, False], 50)
         store.set_meta(META_SCENARIO_YAML, "card:\n  segments: 20\n")
     with TrialStore(db) as store:
@@ -111,11 +112,13 @@ def test_report_is_built_from_the_store(tmp_path):
     text = path.read_text(encoding="utf-8")
     low, high = wilson_by_quadratic(7, 10)
     # first read at trial 0; one damaged trial (index 8, so none in the first half); the paper's: never
-    assert (f"| exp1 | both | 0.93 (n=100) | 7/10 | 0.70 | [{low:.3f}, {high:.3f}] | no | 0 | 1 (0) | 8 | never | 0 |"
-            in text)
+    # and 9 of the 10 completed (the damaged one did not): 7/9 successes among them
+    assert (f"| exp1 | both | 0.93 (n=100) | 7/10 | 0.70 | [{low:.3f}, {high:.3f}] | no | 0 | 1 (0) | 8 | never | 0 | "
+            "7/9 (0.78) |" in text)
     low, high = wilson_by_quadratic(3, 4)
-    assert f"| exp2 | top-down | 0.85 (n=100) | 3/4 | 0.75 | [{low:.3f}, {high:.3f}] | yes | 1 | 0 (0) | none | never | 2 |" \
-        in text
+    # one sequence reached the move bound, the three others read: 3/3 of the completed ones
+    assert (f"| exp2 | top-down | 0.85 (n=100) | 3/4 | 0.75 | [{low:.3f}, {high:.3f}] | yes | 1 | 0 (0) | none | never | 1 "
+            "| 3/3 (1.00) |" in text)
     assert "| - | pilot | - | 1/2 |" in text
     assert "exp1/both: 10 trials, seeds 1000–1009" in text
     assert "test box, 2 cores" in text and "command: cardswipe run" in text

@@ -222,8 +222,9 @@ def counted_by_hand(out):
     for point, condition, index, success, damaged, bound_hit, reason in connection.execute(
             "SELECT point, condition, trial_index, success, damaged, bound_hit, reason FROM trials"):
         c = counts.setdefault((point, condition), dict(trials=0, successes=0, damaged=0, bound_hits=0, errors=0,
-                                                       first_read=None))
+                                                       completed=0, first_read=None))
         c["trials"] += 1
+        c["completed"] += reason in ("read", "not_read")  # the planner's two endings of a sequence that ran out
         c["successes"] += success
         c["damaged"] += damaged
         c["bound_hits"] += bound_hit
@@ -253,8 +254,8 @@ def assert_results_are_the_stores(results, out):
             first = "none" if want["first_read"] is None else want["first_read"]
             assert (f"| {entry['point']}: {entry['label']} | {condition} | {k}/{n} | {k / n:.2f} | "
                     f"[{low:.2f}, {high:.2f}] |") in report
-            assert (f"| {want['damaged']} | {want['damaged'] / n:.2f} | {want['bound_hits']} | {want['errors']} | "
-                    f"{first} |") in report
+            assert (f"| {want['damaged']} | {want['damaged'] / n:.2f} | {want['bound_hits']} | "
+                    f"{k}/{want['completed']} | {want['errors']} | {first} |") in report
 
 
 def test_the_json_results_are_the_stores_counts_point_by_point(tmp_path):

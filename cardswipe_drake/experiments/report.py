@@ -23,6 +23,7 @@ from cardswipe_drake.experiments.conditions import (  # noqa: E402
     EXPERIMENT_TITLES, PAPER_DAMAGE, PAPER_LABELS, PAPER_RESULTS, PAPER_TRIALS, condition_name, split_condition)
 from cardswipe_drake.experiments.records import (  # noqa: E402
     ERROR_REASON_PREFIX, META_MACHINE, META_SCENARIO_YAML, META_VERSIONS, TrialStore)
+from cardswipe_drake.sequencing.planner import REASON_NOT_READ, REASON_READ  # noqa: E402
 
 FIG_EXP1 = "fig8_exp1.png"
 FIG_EXP2 = "fig9_exp2.png"
@@ -83,6 +84,14 @@ class ConditionSummary:
     # interrupted it (§VI-A: "attempted three times and each time the robot eventually bent ... the card"), so
     # the number of trials before the first damage is what its three attempts measured.
     first_damage: Optional[int] = None
+    # Trials whose sequence completed (it succeeded, or its last phase ran to its end without success), neither
+    # ended by the move bound nor by damage. Without learning the attempts are independent, so k / completed is
+    # the per-sequence rate whatever the bound (the paper's sequences always completed; sequencer.max_moves).
+    completed: int = 0
+
+    @property
+    def completed_rate(self) -> Optional[float]:
+        return self.k / self.completed if self.completed else None
 
     @property
     def damage_rate(self) -> float:
@@ -119,7 +128,8 @@ def summarize(store: TrialStore) -> dict[str, ConditionSummary]:
             first_read=min((t.trial_index for t in trials if t.success), default=None),
             damaged_first_half=sum(t.damaged for t in trials if t.trial_index < (len(trials) + 1) // 2),
             first_damage=min((t.trial_index for t in trials if t.damaged), default=None),
-            errors=sum(t.reason.startswith(ERROR_REASON_PREFIX) for t in trials))
+            errors=sum(t.reason.startswith(ERROR_REASON_PREFIX) for t in trials),
+            completed=sum(t.reason in (REASON_READ, REASON_NOT_READ) for t in trials))
     return summaries
 
 
@@ -253,12 +263,17 @@ def compact_ranges(values: Sequence[int]) -> str:
     return ", ".join(parts)
 
 
+def _per_completed(s: ConditionSummary) -> str:
+    """"k/completed (rate)", or "0/0" when no sequence completed."""
+    return f"{s.k}/{s.completed}" + ("" if s.completed_rate is None else f" ({s.completed_rate:.2f})")
+
+
 def _results_table(summaries: Mapping[str, ConditionSummary]) -> list[str]:
     lines = [
         "| experiment | condition | paper rate | simulation k/n | simulation rate | "
         "95 % Wilson CI | paper in CI | first read | damaged (first half) | first damage | paper's damage | "
-        "bound hits | mean moves | mean detector firings | errors |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "bound hits | successes / completed | mean moves | mean detector firings | errors |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for condition, s in summaries.items():
         parsed = split_condition(condition)
@@ -276,7 +291,7 @@ def _results_table(summaries: Mapping[str, ConditionSummary]) -> list[str]:
         lines.append(
             f"| {experiment} | {key} | {paper} | {s.k}/{s.n} | {s.rate:.2f} | "
             f"[{low:.3f}, {high:.3f}] | {inside} | {first_read} | {s.damaged} ({s.damaged_first_half}) | "
-            f"{first_damage} | {paper_damage} | {s.bound_hits} | "
+            f"{first_damage} | {paper_damage} | {s.bound_hits} | {_per_completed(s)} | "
             f"{s.mean_moves:.1f} | {s.mean_detector_firings:.1f} | {s.errors} |")
     errors = sum(s.errors for s in summaries.values())
     if errors:

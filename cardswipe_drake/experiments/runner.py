@@ -231,7 +231,7 @@ def summarize_conditions(store: TrialStore, conditions: Sequence[Condition]) -> 
             # Another task's conditions carry their own target rate (Condition.target_rate).
             "paper_success_rate": PAPER_RESULTS.get(experiment, {}).get(condition.name, condition.target_rate),
             "paper_trials": PAPER_TRIALS.get(experiment, {}).get(condition.name),
-            "damaged": 0, "bound_hits": 0,
+            "damaged": 0, "bound_hits": 0, "completed": 0, "success_rate_of_completed": None,
             "errors": sum(map(is_error, trials)),
             "mean_moves": None, "mean_detector_firings": None,
             "wall_time_s": 0.0, "sim_time_s": 0.0,
@@ -241,7 +241,8 @@ def summarize_conditions(store: TrialStore, conditions: Sequence[Condition]) -> 
             entry.update(
                 trials=summary.n, successes=summary.k, success_rate=summary.rate,
                 ci95=list(wilson_interval(summary.k, summary.n)), damaged=summary.damaged,
-                bound_hits=summary.bound_hits, mean_moves=summary.mean_moves,
+                bound_hits=summary.bound_hits, completed=summary.completed,
+                success_rate_of_completed=summary.completed_rate, mean_moves=summary.mean_moves,
                 mean_detector_firings=summary.mean_detector_firings,
                 wall_time_s=summary.wall_time_s, sim_time_s=summary.sim_time_s)
         result[condition.key] = entry
@@ -293,7 +294,8 @@ def run_conditions(conditions, trials: int, seed: int, workers: Optional[int], o
 
     Returns:
         condition key -> {"experiment", "name", "trials", "successes", "success_rate", "ci95",
-        "paper_success_rate", "paper_trials", "damaged", "bound_hits", "errors", "mean_moves",
+        "paper_success_rate", "paper_trials", "damaged", "bound_hits", "completed", "success_rate_of_completed",
+        "errors", "mean_moves",
         "mean_detector_firings", "wall_time_s", "sim_time_s"}, over all stored trials of the
         condition (earlier sessions included). Also writes the CSV files and report.md.
     """

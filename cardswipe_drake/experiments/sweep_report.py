@@ -27,6 +27,7 @@ from cardswipe_drake.experiments.conditions import PAPER_RESULTS, split_conditio
 from cardswipe_drake.experiments.records import ERROR_REASON_PREFIX  # noqa: E402
 from cardswipe_drake.experiments.report import wilson_interval  # noqa: E402
 from cardswipe_drake.experiments.sweep_store import SWEEP_DB_FILENAME, SweepStore  # noqa: E402
+from cardswipe_drake.sequencing.planner import REASON_NOT_READ, REASON_READ  # noqa: E402
 
 SWEEP_REPORT_FILENAME = "sweep_report.md"
 
@@ -70,6 +71,7 @@ def point_table(store: SweepStore) -> list[dict]:
                       "condition": condition, "n": n, "k": k, "rate": k / n, "ci95": wilson_interval(k, n),
                       "damaged": sum(r["damaged"] for r in rows), "bound_hits": sum(r["bound_hit"] for r in rows),
                       "errors": sum(r["reason"].startswith(ERROR_REASON_PREFIX) for r in rows),
+                      "completed": sum(r["reason"] in (REASON_READ, REASON_NOT_READ) for r in rows),
                       "first_read": min((r["trial_index"] for r in rows if r["success"]), default=None),
                       "mean_moves": float(np.mean([r["n_moves"] for r in rows])),
                       "wall_time_s": float(sum(r["wall_time_s"] or 0.0 for r in rows)),
@@ -81,7 +83,8 @@ def sweep_results(out_dir) -> list[dict]:
     """What each point gave, for `cardswipe sweep --json`: the rows of point_table (the report's table) by point,
     from `out_dir/sweep.sqlite`. One entry per stored point, by index: {"point", "label", "overrides",
     "conditions": {condition key: {"trials", "successes", "success_rate", "ci95": [low, high] (Wilson 95 %),
-    "paper_success_rate", "damaged", "errors", "bound_hits", "first_read", "mean_moves", "wall_time_s"}}}."""
+    "paper_success_rate", "damaged", "errors", "bound_hits", "completed" (sequences neither bounded nor damaged:
+    report.ConditionSummary.completed), "first_read", "mean_moves", "wall_time_s"}}}."""
     with SweepStore(Path(out_dir) / SWEEP_DB_FILENAME) as store:
         table = point_table(store)
         points = store.points()
@@ -91,7 +94,8 @@ def sweep_results(out_dir) -> list[dict]:
         results[row["point"]]["conditions"][row["condition"]] = {
             "trials": row["n"], "successes": row["k"], "success_rate": row["rate"], "ci95": list(row["ci95"]),
             "paper_success_rate": row["paper"], "damaged": row["damaged"], "errors": row["errors"],
-            "bound_hits": row["bound_hits"], "first_read": row["first_read"], "mean_moves": row["mean_moves"],
+            "bound_hits": row["bound_hits"], "completed": row["completed"], "first_read": row["first_read"],
+            "mean_moves": row["mean_moves"],
             "wall_time_s": row["wall_time_s"]}
     return [results[index] for index in sorted(results)]
 
@@ -194,14 +198,16 @@ def write_sweep_report(out_dir) -> Path:
              f"- duplicate deliveries dropped (retried tasks): {meta.get('duplicates_dropped', 0)}", ""]
     lines += ["## Results", "",
               "| point | condition | k/n | rate | 95 % Wilson CI | paper | damaged | damage rate | bound hits | "
-              "errors | first read | mean moves | wall s |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "successes / completed | errors | first read | mean moves | wall s |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in table:
         low, high = row["ci95"]
         paper = "-" if row["paper"] is None else f"{row['paper']:.2f}"
         first_read = "none" if row["first_read"] is None else str(row["first_read"])
         lines.append(f"| {row['point']}: {row['label']} | {row['condition']} | {row['k']}/{row['n']} | "
                      f"{row['rate']:.2f} | [{low:.2f}, {high:.2f}] | {paper} | {row['damaged']} | "
-                     f"{row['damaged'] / row['n']:.2f} | {row['bound_hits']} | {row['errors']} | {first_read} | "
+                     f"{row['damaged'] / row['n']:.2f} | {row['bound_hits']} | {row['k']}/{row['completed']} | "
+                     f"{row['errors']} | {first_read} | "
                      f"{row['mean_moves']:.1f} | {row['wall_time_s']:.1f} |")
     lines.append("")
     if table:
