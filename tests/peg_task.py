@@ -40,6 +40,7 @@ from cardswipe_drake.world.poses import solve_frame_pose
 from cardswipe_drake.world.robot import CARD_GRIP_FRAME, WAM_HOME
 
 NAME = "test-peg"
+MID_AIR_NAME = "test-peg-mid-air"
 PHASES = ("approach", "insert")
 PEG_SIZE = (0.008, 0.008, 0.050)  # m, x y z; the tip at z_P = 0
 PEG_DENSITY = 2700.0  # kg/m^3, aluminium
@@ -86,7 +87,7 @@ def _proximity(compliant: bool) -> ProximityProperties:
     return properties
 
 
-def add_peg_and_block(plant, grip_frame) -> PegModels:
+def add_peg_and_block(plant, grip_frame, block_collision: bool = True) -> PegModels:
     peg_instance = plant.AddModelInstance("test_peg")
     x, y, z = PEG_SIZE
     mass = PEG_DENSITY * x * y * z
@@ -110,7 +111,8 @@ def add_peg_and_block(plant, grip_frame) -> PegModels:
     block = plant.AddRigidBody("block", block_instance, SpatialInertia.SolidBoxWithMass(1.0, 0.05, 0.05, 0.03))
     for name, (size, centre) in pieces.items():
         X_TS = RigidTransform(np.array(centre))  # the block's body frame is T
-        plant.RegisterCollisionGeometry(block, X_TS, Box(*size), name, _proximity(compliant=True))
+        if block_collision:
+            plant.RegisterCollisionGeometry(block, X_TS, Box(*size), name, _proximity(compliant=True))
         plant.RegisterVisualGeometry(block, X_TS, Box(*size), name, [0.55, 0.4, 0.25, 1.0])
     plant.WeldFrames(plant.world_frame(), block.body_frame(), X_WT)
     return PegModels(object=peg_instance, targets=(block_instance,), X_WT=X_WT, peg_body=peg.index(),
@@ -160,14 +162,20 @@ def solve_tip(station, X_WP: RigidTransform, q_seed) -> np.ndarray:
 
 
 class PegTask(Task):
-    name = NAME
+    """The task; PegTask(mid_air=True) is its calibration world, registered beside it as MID_AIR_NAME (the block
+    without collision geometry: a real task would switch that with a scenario field, as the card's reader.present)."""
+
     phases = PHASES
 
+    def __init__(self, mid_air: bool = False):
+        self._mid_air = bool(mid_air)
+        self.name = MID_AIR_NAME if mid_air else NAME
+
     def add_models(self, plant, parser, scenario) -> PegModels:
-        return add_peg_and_block(plant, plant.GetFrameByName(CARD_GRIP_FRAME))
+        return add_peg_and_block(plant, plant.GetFrameByName(CARD_GRIP_FRAME), block_collision=not self._mid_air)
 
     def mid_air(self, scenario):
-        raise NotImplementedError("the test task runs no detector, so it has no calibration world")
+        return dc.replace(scenario, task=MID_AIR_NAME)
 
     def anchors(self, station, variant: str) -> Anchors:
         corners = ((-1, -1), (1, -1), (1, 1), (-1, 1))  # cyclic

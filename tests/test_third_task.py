@@ -17,9 +17,10 @@ import peg_task
 
 @pytest.fixture(scope="module")
 def registered():
-    task = register_task(peg_task.PegTask())
+    task, mid_air = register_task(peg_task.PegTask()), register_task(peg_task.PegTask(mid_air=True))
     yield task
     TASKS.pop(task.name)
+    TASKS.pop(mid_air.name)
 
 
 @pytest.fixture(scope="module")
@@ -45,6 +46,14 @@ def test_register_task_refuses_a_name_taken_by_another_task(registered):
         register_task(peg_task.PegTask())
     with pytest.raises(ValueError, match="Task instance"):
         register_task(object())
+
+
+def test_in_the_task_s_mid_air_world_the_peg_passes_through_the_block(scenario, registered):
+    station = build_station(registered.mid_air(scenario))
+    beside = peg_task.solve_tip(station, peg_task.tip_pose((0.012, 0.0), 0.03), WAM_HOME)
+    through = peg_task.solve_tip(station, peg_task.tip_pose((0.012, 0.0), -0.015), beside)
+    tip, _ = _tip_after_move(station, beside, through)
+    assert tip[2] < -0.012  # where, with the block's collision geometry, it stays on the face (below)
 
 
 def test_the_peg_goes_into_the_hole_when_aimed_at_it_and_stays_on_the_face_when_aimed_beside_it(scenario):
