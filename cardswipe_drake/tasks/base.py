@@ -120,6 +120,10 @@ class Task(abc.ABC):
 
     name: str  # the CLI's --task NAME and the scenario's `task:`
     phases: Tuple[str, ...]  # in order; the last one's success is the sequence's success
+    # The diagram's export of the damage monitor's detail vector, if it has a "damage" output port.
+    damage_export: str = "task_damage"
+    # The oracle's own output ports the diagram exports beside success and reason: port name -> export name.
+    oracle_exports: Dict[str, str] = {}
 
     # --- World ----------------------------------------------------------------------------------
     @abc.abstractmethod
@@ -155,9 +159,23 @@ class Task(abc.ABC):
         calibration's. By default the scenario's sequencer.move_duration."""
         return scenario.sequencer.move_duration
 
-    def make_control_plant(self, scenario) -> Optional[MultibodyPlant]:
-        """The controller's model of the arm and what it holds; None: station.build's (the card as one body)."""
+    def make_control_plant(self, scenario, joint_damping=None) -> Optional[MultibodyPlant]:
+        """The controller's model of the arm and what it holds; None: station.build's (the arm and hand alone).
+        `joint_damping` (N m s/rad, J1..J7, or None): the joints' friction, for the expected torque's model."""
         return None
+
+    def add_inspector(self, builder, station: StationParts, meshcat, ports: Dict[str, Optional[OutputPort]]):
+        """With a Meshcat and station.inspection set: a system that draws the task's state there (only publishing,
+        so the physics is unchanged), connected to what it needs of `ports` (constrained, detection_time,
+        oracle_status, move_command; None where the station has no such system); returns it, or None (the
+        default: Meshcat shows the plant alone)."""
+        return None
+
+    def logged_ports(self, station: StationParts, oracle: Optional[OracleHandles],
+                     damage: DamageHandles) -> Dict[str, OutputPort]:
+        """The task's own signals to log at the plant's rate beside the station's (name -> vector output port;
+        Station.logs returns them); none by default."""
+        return {}
 
     def exclude_collisions(self, plant: MultibodyPlant, scene_graph, models: TaskModels) -> None:
         """Collision filters within the task's fixtures, after Finalize (the robot and its object are the
