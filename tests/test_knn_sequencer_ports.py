@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from cardswipe_drake.sequencing.sequencer import SEQUENCER_PERIOD, SETTLE, STOP_SETTLE, KnnSequencer
+from cardswipe_drake.world.poses import IkError
 
 DURATIONS = SimpleNamespace(start=0.5, insert=0.4, slide=0.35, back=0.3)
 INSERT = SimpleNamespace(phase="insert", is_return=False, destination=np.full(7, 0.1))
@@ -77,3 +78,39 @@ def test_the_sequencer_commands_waits_judges_and_reports():
     back = planner.outcomes[1]
     assert back.constrained and not back.read  # no new success during it
     assert np.array_equal(state(), [1, 0, 2])  # done, the last move did not succeed, still two moves
+
+
+def test_a_phase_move_with_no_tool_path_is_reported_unplannable_and_the_next_is_commanded():
+    # The straight path of the first insert has no IK solution (the waypoint bound): it is never commanded; the
+    # planner hears it as unplannable at once and the next move goes out in the same decision. A return whose
+    # straight path fails goes back along the joints: commanded, with no path command for its move id.
+    SECOND = SimpleNamespace(phase="insert", is_return=False, destination=np.full(7, 0.3))
+    calls = []
+
+    def straight_path(q_from, q_to, duration):
+        calls.append(float(q_to[0]))
+        if len(calls) in (1, 3):  # the first insert, and the return
+            raise IkError("no WAM configuration within 0.25 rad of the previous waypoint")
+        return "a path"
+
+    sequencer = KnnSequencer(DURATIONS, straight_phases=frozenset({"insert"}), straight_path=straight_path)
+    context = sequencer.CreateDefaultContext()
+    sequencer.GetInputPort("move_status").FixValue(context, np.zeros(4))
+    sequencer.GetInputPort("wam_state").FixValue(context, np.zeros(14))
+    sequencer.GetInputPort("successes").FixValue(context, [0.0])
+    sequencer.GetInputPort("damaged").FixValue(context, [0.0])
+    planner = ScriptedPlanner([INSERT, SECOND, BACK])
+    sequencer.SetPlanner(context, planner, np.zeros(7))
+    simulator = Simulator(sequencer, context)
+    simulator.AdvanceTo(0.001)
+    (never_sent,) = planner.outcomes
+    assert never_sent.unplannable and not never_sent.constrained and np.allclose(never_sent.final_q, 0.0)
+    command = sequencer.GetOutputPort("move_command").Eval(context)
+    assert np.array_equal(command, np.concatenate([[1, DURATIONS.insert, 1], SECOND.destination]))
+    assert sequencer.GetOutputPort("path_command").Eval(context).move_id == 1
+
+    sequencer.GetInputPort("move_status").FixValue(context, np.array([1, 1, 1, 0], dtype=float))
+    simulator.AdvanceTo(SEQUENCER_PERIOD + SETTLE + SEQUENCER_PERIOD + 0.001)
+    command = sequencer.GetOutputPort("move_command").Eval(context)
+    assert np.array_equal(command[:3], [2, command[1], 0]) and np.array_equal(command[3:], BACK.destination)
+    assert sequencer.GetOutputPort("path_command").Eval(context).move_id != 2  # along the joints

@@ -378,3 +378,50 @@ def test_a_deep_copy_plans_independently_and_identically():
     np.testing.assert_array_equal(a.destination, b.destination)
     planner.report(MoveOutcome(constrained=True))
     assert twin.pending_move is b and len(twin.log) == 1 and len(planner.log) == 2
+
+
+def test_an_unplannable_attempt_fails_like_a_constrained_one_with_nothing_to_undo():
+    # The insert's first attempt had no tool path from where the arm stood: never sent, so no return follows;
+    # it is labelled failure, and the next insert starts from the start destination again.
+    planner = make_planner()
+    moves = []
+    while not planner.done:
+        move = planner.next_move()
+        moves.append(move)
+        unplannable = (move.phase, move.attempt_index) == ("insert", 0)
+        planner.report(MoveOutcome(unplannable=unplannable, read=move.phase == "slide"))
+    assert kinds_and_phases(moves) == [
+        (PHASE_MOVE, "start", 0), (PHASE_MOVE, "insert", 0), (PHASE_MOVE, "insert", 1), (PHASE_MOVE, "slide", 0)]
+    start, never_sent, insert, _ = moves
+    np.testing.assert_array_equal(insert.origin, start.destination)
+    assert [r.label for r in planner.log] == [True, False, True, True]
+    np.testing.assert_array_equal(planner.models["insert"].labels, [False, True])
+    result = planner.result
+    assert result.success and result.unplannable_moves == 1 and result.detector_firings == 0
+
+
+def test_ten_unplannable_slides_in_a_row_fail_the_insert_as_rule_2_says():
+    planner = make_planner(max_attempts=40)
+    moves = []
+    while not planner.done:
+        move = planner.next_move()
+        moves.append(move)
+        unplannable = move.phase == "slide" and move.attempt_index < 10
+        planner.report(MoveOutcome(unplannable=unplannable, read=move.phase == "slide" and not unplannable))
+    # start, insert, ten slides never sent, then the insert undone (a return) and tried again
+    assert kinds_and_phases(moves[:13]) == ([(PHASE_MOVE, "start", 0), (PHASE_MOVE, "insert", 0)]
+                                            + [(PHASE_MOVE, "slide", i) for i in range(10)]
+                                            + [(RETURN_MOVE, "insert", 0)])
+    assert moves[13].kind == PHASE_MOVE and moves[13].phase == "insert"
+    assert planner.result.unplannable_moves == 10
+
+
+def test_a_return_cannot_be_reported_unplannable():
+    planner = make_planner()
+    for outcome in (MoveOutcome(), MoveOutcome(constrained=True)):  # start, then a constrained insert
+        planner.next_move()
+        planner.report(outcome)
+    assert planner.next_move().kind == RETURN_MOVE
+    with pytest.raises(PlannerInputError, match="unplannable"):
+        planner.report(MoveOutcome(unplannable=True))
+    assert planner.next_move().kind == RETURN_MOVE and len(planner.log) == 2  # nothing was recorded

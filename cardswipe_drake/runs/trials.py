@@ -93,7 +93,10 @@ class PhysicsTrialRunner:
             condition.key, trial_index, seed, run["result"], max_bend_deg=run["max_bend_deg"],
             sim_time_s=run["sim_time_s"], wall_time_s=run["wall_time_s"],
             extra=dict(reader_reason=run["reader_reason"], reader_attempts=run["reader_reasons"],
-                       card_left_gap=run["card_left_gap"], timed_out=run["timed_out"]))
+                       card_left_gap=run["card_left_gap"], timed_out=run["timed_out"],
+                       # only when there were any, so that the records of every other trial stay as they were
+                       **({"unplannable_moves": run["result"].unplannable_moves}
+                          if run["result"].unplannable_moves else {})))
 
 
 def make_runner(scenario_yaml: str, options: Optional[dict] = None) -> PhysicsTrialRunner:

@@ -116,12 +116,15 @@ class MoveOutcome:
     read: the card reader reported a successful read during the move.
     damaged: the card was bent too far (the experimenter would interrupt).
     final_q: optional measured joint positions at the end of the move, kept for the record.
+    unplannable: the phase move's tool path had no solution on the arm's IK branch from where the arm stood, so it
+        was never sent: the attempt fails as a constrained one does (rules 1 and 2), with nothing to undo.
     """
 
     constrained: bool = False
     read: bool = False
     damaged: bool = False
     final_q: Optional[np.ndarray] = None
+    unplannable: bool = False
 
 
 @dataclass(eq=False)
@@ -158,6 +161,7 @@ class SequenceResult:
     read: the card was read during a last-phase move (counted reads only).
     reason: REASON_READ, REASON_NOT_READ, REASON_DAMAGED or REASON_BOUND.
     detector_firings: number of moves (phase or return) that reported `constrained`.
+    unplannable_moves: number of phase attempts that had no tool path from where the arm stood (never sent).
     """
 
     success: bool
@@ -169,6 +173,7 @@ class SequenceResult:
     n_attempts: int
     detector_firings: int
     moves: tuple = field(default_factory=tuple)
+    unplannable_moves: int = 0
 
     def moves_as_dicts(self) -> list[dict]:
         return [record.to_dict() for record in self.moves]
@@ -250,6 +255,7 @@ class SequencePlanner:
         self._attempts_per_phase = [0] * len(self._phases)
         self._n_attempts = 0
         self._detector_firings = 0
+        self._unplannable = 0
         self._counted_read = False
         self._log: list[MoveRecord] = []
         self._pending: Optional[Move] = None
@@ -296,6 +302,9 @@ class SequencePlanner:
         if self._pending is None:
             raise RuntimeError("report: no move is pending; call next_move() first")
         outcome = self._check_outcome(outcome)
+        if outcome.unplannable and not self._pending.is_phase:
+            raise PlannerInputError("outcome.unplannable: only a phase move can be reported unplannable (a return "
+                                    "retraces the way the arm came)")
         move, self._pending = self._pending, None
         self._log.append(MoveRecord(move, outcome))
         if outcome.constrained:
@@ -303,6 +312,8 @@ class SequencePlanner:
         if move.is_phase:
             self._n_attempts += 1
             self._attempts_per_phase[self._phase_index(move.phase)] += 1
+        if outcome.unplannable:
+            self._unplannable += 1
         if outcome.damaged:
             self._end_damaged(move, outcome)
         elif move.is_phase:
@@ -345,8 +356,8 @@ class SequencePlanner:
             self._chain.append(_ChainLink(phase_index, log_index))
             self._label_chain(True)
             self._finish(REASON_READ)
-        elif outcome.constrained:
-            self._fail_constrained_attempt(move, phase_index, log_index)
+        elif outcome.constrained or outcome.unplannable:
+            self._fail_constrained_attempt(move, phase_index, log_index, moved=not outcome.unplannable)
         else:
             self._consecutive_constrained[phase_index] = 0
             self._chain.append(_ChainLink(phase_index, log_index))
@@ -354,10 +365,12 @@ class SequencePlanner:
                 self._label_chain(False)
                 self._finish(REASON_NOT_READ)
 
-    def _fail_constrained_attempt(self, move: Move, phase_index: int, log_index: int) -> None:
-        """Rule 1, and rule 2 when this was the limit-th constrained attempt in a row."""
+    def _fail_constrained_attempt(self, move: Move, phase_index: int, log_index: int, moved: bool = True) -> None:
+        """Rule 1, and rule 2 when this was the limit-th constrained attempt in a row. `moved` False: the attempt
+        was never sent (unplannable), so there is no way back to retrace."""
         self._label(log_index, False)
-        self._queue_undo(move)
+        if moved:
+            self._queue_undo(move)
         self._consecutive_constrained[phase_index] += 1
         if phase_index == 0 or self._consecutive_constrained[phase_index] < self._next_failure_limit:
             return
@@ -390,7 +403,7 @@ class SequencePlanner:
             success=reason == REASON_READ, read=self._counted_read, reason=reason,
             damaged=reason == REASON_DAMAGED, bound_hit=reason == REASON_BOUND,
             n_moves=len(self._log), n_attempts=self._n_attempts,
-            detector_firings=self._detector_firings, moves=tuple(self._log))
+            detector_firings=self._detector_firings, moves=tuple(self._log), unplannable_moves=self._unplannable)
 
     # --- validation ------------------------------------------------------------------------------
     def _phase_index(self, phase: str) -> int:
@@ -453,7 +466,7 @@ class SequencePlanner:
         if not isinstance(outcome, MoveOutcome):
             raise PlannerInputError(
                 f"outcome: expected a MoveOutcome, got {type(outcome).__name__}")
-        for name in ("constrained", "read", "damaged"):
+        for name in ("constrained", "read", "damaged", "unplannable"):
             _check_bool(getattr(outcome, name), f"outcome.{name}")
         if outcome.final_q is not None:
             final_q = np.asarray(outcome.final_q, dtype=float)

@@ -14,6 +14,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from cardswipe_drake.world.move_command import MOVE_COMMAND_SIZE, PathCommand
+from cardswipe_drake.world.poses import IkError
 from cardswipe_drake.sequencing.planner import MoveOutcome, SequencePlanner
 from cardswipe_drake.sequencing.return_timing import retraced_fraction, return_duration
 
@@ -135,21 +136,32 @@ class KnnSequencer(LeafSystem):
                                                   and self._constrained.Eval(context)[0] > 0.5)
             planner.report(MoveOutcome(constrained=constrained, read=reads > book[0], damaged=damaged,
                                        final_q=self._state_in.Eval(context)[:self._n].copy()))
-        if planner.done:
-            book[3], book[4] = 1.0, float(planner.result.success)
-            state.get_mutable_discrete_state(self._book).set_value(book)
-            return
-        move = planner.next_move()
         q_from = self._state_in.Eval(context)[:self._n].copy()
-        if move.is_return:  # it undoes the move origin -> destination from where the arm is
-            duration = return_duration(self._durations.back,
-                                       retraced_fraction(q_from, move.destination, move.origin))
-        else:
-            duration = getattr(self._durations, move.phase)
         move_id = command[0] + 1.0
         handle = context.get_abstract_state(self._handle).get_value()
-        if self._straight_path is not None and move.phase in self._straight_phases:
-            handle.path = PathCommand(move_id, self._straight_path(q_from, move.destination, duration))
+        while True:
+            if planner.done:
+                book[3], book[4] = 1.0, float(planner.result.success)
+                state.get_mutable_discrete_state(self._book).set_value(book)
+                return
+            move = planner.next_move()
+            if move.is_return:  # it undoes the move origin -> destination from where the arm is
+                duration = return_duration(self._durations.back,
+                                           retraced_fraction(q_from, move.destination, move.origin))
+            else:
+                duration = getattr(self._durations, move.phase)
+            if self._straight_path is None or move.phase not in self._straight_phases:
+                break
+            try:
+                handle.path = PathCommand(move_id, self._straight_path(q_from, move.destination, duration))
+                break
+            except IkError:
+                # No tool path on the arm's IK branch from where it stands (the waypoint bound). A phase attempt is
+                # not sent and fails as a constrained one; a return goes back along the joints instead (a
+                # minimum-jerk joint move to where its phase move started: no path command for this move id).
+                if move.is_return:
+                    break
+                planner.report(MoveOutcome(unplannable=True, final_q=q_from))
         state.get_mutable_discrete_state(self._command).set_value(
             np.concatenate([[move_id, duration, 0.0 if move.is_return else 1.0], move.destination]))
         book[0], book[1], book[2] = reads, np.nan, book[2] + 1
