@@ -40,6 +40,9 @@ Rules (paper §V), with the decisions the paper leaves open:
   - Damage (the experimenter interrupts) ends the sequence as failed at once; the move in
     progress and the chain so far are labelled failure, as rule 3 would have labelled a
     sequence that ended without a read.
+  - An attempt reported `unplannable` (its tool path had no IK solution from where the arm
+    stood, so the sequencer never sent it) fails as a constrained one does under rules 1 and
+    2, with no return: the arm did not move. It counts as an attempt, not a detector firing.
   - At most `max_attempts` phase moves per sequence (returns are not counted; each attempt
     causes at most two returns). When the bound is hit the sequence ends with reason "bound"
     and the chain is left unlabelled, since nobody knows whether it would have read.
