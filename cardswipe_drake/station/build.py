@@ -38,7 +38,7 @@ from cardswipe_drake.station.motion import JointMoveSource
 from cardswipe_drake.station.sensing import SIGNAL_PORTS, add_torque_sensing
 from cardswipe_drake.tasks import get_task
 from cardswipe_drake.tasks.base import DamageHandles, OracleHandles, StationParts, Task, TaskModels
-from cardswipe_drake.world.robot import WAM_HOME, add_wam_and_hand, set_joint_damping
+from cardswipe_drake.world.robot import WAM_HOME, add_wam_and_hand, make_arm_model, set_joint_damping
 
 
 @dc.dataclass
@@ -248,12 +248,7 @@ def make_control_plant(scenario: Scenario, joint_damping=None) -> MultibodyPlant
     """The controller's model when the task has none of its own (Task.make_control_plant): the arm and hand.
     `joint_damping` (N m s/rad, J1..J7; None: none, the controller's own model): the joints' viscous friction, for
     the expected-torque model of sensing (scenario sensing.expected_model_friction)."""
-    plant = MultibodyPlant(time_step=0.0)
-    robot = add_wam_and_hand(plant, Parser(plant))
-    if joint_damping is not None:
-        set_joint_damping(plant, robot.wam, joint_damping)
-    plant.Finalize()
-    return plant
+    return make_arm_model(joint_damping)
 
 
 def exclude_robot_object_collisions(plant, scene_graph, robot, object_instance):

@@ -16,7 +16,6 @@ import dataclasses as dc
 from typing import Dict, FrozenSet
 
 import numpy as np
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 
@@ -31,7 +30,7 @@ from cardswipe_drake.tasks.base import DAMAGE_PERIOD, DamageHandles, OracleHandl
 from cardswipe_drake.station.inspection import TrialInspector
 from cardswipe_drake.world.card import CardModel, X_GripCard, add_card, card_mass
 from cardswipe_drake.world.poses import card_pose_in_world, solve_card_pose, straight_edge_path
-from cardswipe_drake.world.robot import CARD_GRIP_FRAME, add_wam_and_hand, set_joint_damping
+from cardswipe_drake.world.robot import CARD_GRIP_FRAME, make_arm_model
 from cardswipe_drake.world.workcell import Workcell, add_workcell
 
 # Phases whose moves (and returns) carry the card's edge along a straight line: a card enters and runs along a
@@ -71,17 +70,15 @@ def make_card_control_plant(scenario: Scenario, joint_damping=None) -> Multibody
     4.7 g matters little, but a controller model should carry what the arm carries). `joint_damping` (N m s/rad,
     J1..J7; None: none, the controller's own model): the joints' viscous friction, for the expected-torque model
     of sensing (scenario sensing.expected_model_friction)."""
-    plant = MultibodyPlant(time_step=0.0)
-    robot = add_wam_and_hand(plant, Parser(plant))
-    if joint_damping is not None:
-        set_joint_damping(plant, robot.wam, joint_damping)
     c = scenario.card
-    card = plant.AddRigidBody("card_rigid", robot.hand, SpatialInertia(
-        card_mass(c), [0.0, 0.0, c.height / 2], UnitInertia.SolidBox(c.length, c.thickness, c.height)
-        .ShiftFromCenterOfMass([0.0, 0.0, -c.height / 2])))
-    plant.WeldFrames(plant.GetFrameByName(CARD_GRIP_FRAME, robot.hand), card.body_frame(), X_GripCard(c))
-    plant.Finalize()
-    return plant
+
+    def rigid_card(plant, hand):
+        card = plant.AddRigidBody("card_rigid", hand, SpatialInertia(
+            card_mass(c), [0.0, 0.0, c.height / 2], UnitInertia.SolidBox(c.length, c.thickness, c.height)
+            .ShiftFromCenterOfMass([0.0, 0.0, -c.height / 2])))
+        plant.WeldFrames(plant.GetFrameByName(CARD_GRIP_FRAME, hand), card.body_frame(), X_GripCard(c))
+
+    return make_arm_model(joint_damping, rigid_card)
 
 
 class CardSwipeTask(Task):

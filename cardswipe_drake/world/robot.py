@@ -90,3 +90,18 @@ def set_joint_damping(plant: MultibodyPlant, wam: ModelInstanceIndex, damping) -
     reflected to the joints). Before Finalize; Drake integrates joint damping implicitly in the discrete step."""
     for name, b in zip(WAM_JOINT_NAMES, damping, strict=True):
         plant.GetJointByName(name, wam).set_default_damping(float(b))
+
+
+def make_arm_model(joint_damping=None, held_body=None) -> MultibodyPlant:
+    """A continuous-time model of the arm and hand for the controller and the expected torque (finalized).
+    `joint_damping` (N m s/rad, J1..J7; None: none, the controller's own model): the joints' viscous friction.
+    `held_body(plant, hand)`: adds what the hand holds, as one rigid body welded in the grasp (a task's object as
+    the controller sees it); None: nothing."""
+    plant = MultibodyPlant(time_step=0.0)
+    robot = add_wam_and_hand(plant, Parser(plant))
+    if joint_damping is not None:
+        set_joint_damping(plant, robot.wam, joint_damping)
+    if held_body is not None:
+        held_body(plant, robot.hand)
+    plant.Finalize()
+    return plant

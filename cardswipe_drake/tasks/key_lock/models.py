@@ -21,13 +21,12 @@ import numpy as np
 from pydrake.geometry import (AddCompliantHydroelasticProperties, Box, CollisionFilterDeclaration, Cylinder,
                               GeometrySet, ProximityProperties)
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import (ModelInstanceIndex, PdControllerGains, RevoluteJoint, SpatialInertia,
                                     UnitInertia, WeldJoint)
 
 from cardswipe_drake.tasks.key_lock.config import KeyBlankConfig, KeyConfig, KeyLockConfig, LockConfig, LockPlacement
-from cardswipe_drake.world.robot import CARD_GRIP_FRAME, add_wam_and_hand, set_joint_damping
+from cardswipe_drake.world.robot import CARD_GRIP_FRAME, make_arm_model
 from cardswipe_drake.world.workcell import BOARD_SIZE, BOARD_THICKNESS, BOARD_WOOD
 
 KEY_MODEL_NAME = "key"
@@ -202,16 +201,14 @@ def key_mass(blank: KeyBlankConfig) -> float:
 def make_key_control_plant(config: KeyLockConfig, joint_damping=None) -> MultibodyPlant:
     """The controller's model: arm and hand with the key as one rigid body in the grasp (its 12 g). `joint_damping`
     (N m s/rad, J1..J7; None: none, the controller's own model): the joints' friction, for the expected torque."""
-    plant = MultibodyPlant(time_step=0.0)
-    robot = add_wam_and_hand(plant, Parser(plant))
-    if joint_damping is not None:
-        set_joint_damping(plant, robot.wam, joint_damping)
     b = config.blank
     length = b.blade_length + b.bow_height
     centre_z = b.grip_height + b.blade_length / 2 - b.bow_height / 2  # along card_grip z, roughly
-    body = plant.AddRigidBody("key_rigid", robot.hand, SpatialInertia(
-        key_mass(b), [0.0, 0.0, centre_z], UnitInertia.SolidBox(b.blade_thickness, b.bow_width, length)
-        .ShiftFromCenterOfMass([0.0, 0.0, -centre_z])))
-    plant.WeldFrames(plant.GetFrameByName(CARD_GRIP_FRAME, robot.hand), body.body_frame())
-    plant.Finalize()
-    return plant
+
+    def rigid_key(plant, hand):
+        body = plant.AddRigidBody("key_rigid", hand, SpatialInertia(
+            key_mass(b), [0.0, 0.0, centre_z], UnitInertia.SolidBox(b.blade_thickness, b.bow_width, length)
+            .ShiftFromCenterOfMass([0.0, 0.0, -centre_z])))
+        plant.WeldFrames(plant.GetFrameByName(CARD_GRIP_FRAME, hand), body.body_frame())
+
+    return make_arm_model(joint_damping, rigid_key)

@@ -32,11 +32,11 @@ from cardswipe_drake.tasks.key_lock.anchors import (PHASES, STRAIGHT_PHASES, com
                                                    straight_tip_path, view)
 from cardswipe_drake.tasks.key_lock.conditions import KEY_LOCK_CONDITIONS, parse_variant
 from cardswipe_drake.tasks.key_lock.damage import KeyDamageMonitor
-from cardswipe_drake.tasks.key_lock.config import TASK_NAME, key_lock_section, mid_air
+from cardswipe_drake.tasks.key_lock.config import TASK_NAME, key_lock_section, mid_air, with_held_key
 from cardswipe_drake.tasks.key_lock.models import (KeyModel, LockModel, add_key, add_lock, exclude_collisions,
                                                  make_key_control_plant)
 from cardswipe_drake.tasks.key_lock.oracle import LockOracle
-from cardswipe_drake.world.key_lock_config import KeyLockConfig, KeyLockConfigError, validate
+from cardswipe_drake.world.key_lock_config import KeyLockConfig, KeyLockConfigError
 from cardswipe_drake.world.robot import CARD_GRIP_FRAME
 
 
@@ -82,12 +82,10 @@ class KeyLockTask(Task):
         if variant in ("", "default"):
             return scenario
         key, lock = parse_variant(variant)
-        config = key_lock_section(scenario)
         try:
-            config = validate(dc.replace(config, held_key=key, target_lock=lock))
+            return with_held_key(scenario, key, lock)
         except KeyLockConfigError as e:
             raise ScenarioError(f"key-lock variant {variant!r}: {e}") from None
-        return dc.replace(scenario, key_lock=config)
 
     # --- Method ---------------------------------------------------------------------------------
     def anchors(self, station, variant: str) -> Anchors:
